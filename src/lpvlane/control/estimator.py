@@ -5,17 +5,54 @@ state at every control step and the rate ``de_y``, which no sensor measures. Bet
 estimate is propagated with the lane kinematics of :mod:`lpvlane.conventions`
 (``e_psi' = r - V_x kappa``, ``e_y' = de_y``, ``e_yL' = de_y + L r + V_x (e_psiL - e_psi)``); at
 each new frame the positions are corrected and ``de_y`` is updated by an alpha-beta filter
-(``de_y += beta/T (e_y,meas - e_y,pred)``). With beta = 0 the rate comes from the yaw-rate and
-heading terms only; the default pair is critically damped for a 20 Hz camera.
+(``de_y += beta/T (e_y,meas - e_y,pred)``, T the capture interval). With beta = 0 the rate comes
+from the yaw-rate and heading terms only; the default pair is critically damped for a 20 Hz
+camera.
+
+Latency compensation
+--------------------
+A frame that becomes available at control step ``k`` was captured ``tau`` earlier (the ASSUMED
+latency ``latency_s``, which may differ from the camera's true one). The estimator keeps, for the
+last ``ceil(tau / dt) + 2`` control steps, the odometry (IMU yaw rate, wheel-speed V_x) and its
+own state estimate. A new frame corrects the estimate stored ``n = round(tau / dt)`` steps back
+(the state at the capture time), then the estimate is re-propagated to the current step with the
+buffered odometry. With ``tau = 0`` this is exactly the plain alpha-beta filter. Curvature and
+``e_psiL - e_psi`` of the frame are used from the capture time on.
+
+Numba kernel (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
+-------------------------------------------------------------------------
+``lane_estimator_step(state, hist, params, dt_s, yaw_rate_radps, speed_mps, f_valid, f_time_s,
+f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, out)`` (returns None; writes ``out`` (4,) =
+``[e_yL, de_y, e_psi, r]``). All float64:
+
+* ``state`` (LS_SIZE,): ``[e_y, de_y, e_psi, e_yL, e_psiL - e_psi, kappa, last frame capture
+  time (NaN = none), initialised (0/1), step counter k, frames fused]``
+  (indices ``LS_EY .. LS_NFRAMES``); create with :func:`lane_estimator_state`.
+* ``hist`` (n_hist, HIST_COLS): ring buffer, row ``k % n_hist`` =
+  ``[r, V_x, e_y, de_y, e_psi, e_yL]`` of step k; create with :func:`lane_estimator_history`.
+* ``params`` (LP_SIZE,): ``[lookahead_m, alpha, beta, assumed latency_s]``
+  (:func:`lane_estimator_params`).
+* ``f_valid`` 1.0 for a valid frame (0.0 none/invalid); a frame is fused once (its capture time
+  ``f_time_s`` differs from the last fused one).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from lpvlane.validation import check_range
+
+# --- state layout --------------------------------------------------------------------------
+LS_EY, LS_DEY, LS_EPSI, LS_EYL, LS_DPSIL, LS_KAPPA, LS_LAST_T, LS_INIT, LS_K, LS_NFRAMES = range(10)
+LS_SIZE = 10
+H_R, H_VX, H_EY, H_DEY, H_EPSI, H_EYL = range(6)
+HIST_COLS = 6
+LP_LOOKAHEAD, LP_ALPHA, LP_BETA, LP_LATENCY = range(4)
+LP_SIZE = 4
 
 
 @dataclass(frozen=True)
@@ -36,53 +73,159 @@ class EstimatorSettings:
         check_range("beta", self.beta, 0.0, 2.0, context="EstimatorSettings")
 
 
-class LaneStateEstimator:
-    """Propagates and corrects the lane-keeping error state; see the module docstring."""
+def lane_estimator_state() -> np.ndarray:
+    """Fresh kernel state (layout in the module docstring)."""
+    s = np.zeros(LS_SIZE)
+    s[LS_LAST_T] = np.nan
+    return s
 
-    def __init__(self, lookahead_m: float, settings: EstimatorSettings = EstimatorSettings()) -> None:
+
+def lane_estimator_history(latency_s: float, dt_s: float) -> np.ndarray:
+    """Ring buffer long enough for the assumed latency ``latency_s`` at control step ``dt_s``."""
+    n = int(math.ceil(latency_s / dt_s - 1e-9)) + 2
+    return np.zeros((n, HIST_COLS))
+
+
+def lane_estimator_params(lookahead_m: float, settings: EstimatorSettings,
+                          latency_s: float = 0.0) -> np.ndarray:
+    """Kernel parameter vector ``[lookahead_m, alpha, beta, latency_s]``."""
+    check_range("latency_s", latency_s, 0.0, 1.0, context="lane estimator (assumed latency)")
+    return np.array([float(lookahead_m), settings.alpha, settings.beta, float(latency_s)])
+
+
+@numba.njit(cache=True)
+def _propagate(h: np.ndarray, j: int, e_y: float, de_y: float, e_psi: float, e_yl: float,
+               kappa: float, dpsi_l: float, lookahead: float, dt: float) -> None:
+    """Advance (e_y, de_y, e_psi, e_yL) over ``dt`` with the odometry of row ``j``; store it."""
+    r = h[j, H_R]
+    vx = h[j, H_VX]
+    h[j, H_EPSI] = e_psi + (r - vx * kappa) * dt
+    h[j, H_EY] = e_y + de_y * dt
+    h[j, H_EYL] = e_yl + (de_y + lookahead * r + vx * dpsi_l) * dt
+    h[j, H_DEY] = de_y
+
+
+@numba.njit(cache=True)
+def lane_estimator_step(state: np.ndarray, hist: np.ndarray, params: np.ndarray, dt_s: float,
+                        yaw_rate_radps: float, speed_mps: float, f_valid: float, f_time_s: float,
+                        f_e_y: float, f_e_psi: float, f_e_yl: float, f_e_psil: float,
+                        f_kappa: float, out: np.ndarray) -> None:
+    """One control step of the lane-state estimator (see the module docstring for layouts)."""
+    n_hist = hist.shape[0]
+    lk = params[LP_LOOKAHEAD]
+    k = int(state[LS_K])
+    j = k % n_hist
+    hist[j, H_R] = yaw_rate_radps
+    hist[j, H_VX] = speed_mps
+    init = state[LS_INIT] > 0.5
+    if init:
+        _propagate(hist, j, state[LS_EY], state[LS_DEY], state[LS_EPSI], state[LS_EYL],
+                   state[LS_KAPPA], state[LS_DPSIL], lk, dt_s)
+    else:
+        hist[j, H_EY] = 0.0
+        hist[j, H_DEY] = 0.0
+        hist[j, H_EPSI] = 0.0
+        hist[j, H_EYL] = 0.0
+    last_t = state[LS_LAST_T]
+    new = f_valid > 0.5 and not (f_time_s == last_t)
+    if new:
+        # Step of the capture time (assumed latency), limited by the stored history.
+        nd = int(math.floor(params[LP_LATENCY] / dt_s + 0.5))
+        if nd > k:
+            nd = k
+        if nd > n_hist - 1:
+            nd = n_hist - 1
+        j0 = (k - nd) % n_hist
+        if not init:
+            e_y = f_e_y
+            e_psi = f_e_psi
+            e_yl = f_e_yl
+            de_y = hist[j0, H_VX] * f_e_psi  # v_y ~ 0 at start
+            state[LS_INIT] = 1.0
+        else:
+            alpha = params[LP_ALPHA]
+            period = f_time_s - last_t
+            if not (period > dt_s):  # also NaN-safe
+                period = dt_s
+            e_y = hist[j0, H_EY]
+            res = f_e_y - e_y
+            e_y += alpha * res
+            de_y = hist[j0, H_DEY] + params[LP_BETA] / period * res
+            e_psi = hist[j0, H_EPSI] + alpha * (f_e_psi - hist[j0, H_EPSI])
+            e_yl = hist[j0, H_EYL] + alpha * (f_e_yl - hist[j0, H_EYL])
+        hist[j0, H_EY] = e_y
+        hist[j0, H_DEY] = de_y
+        hist[j0, H_EPSI] = e_psi
+        hist[j0, H_EYL] = e_yl
+        dpsi_l = f_e_psil - f_e_psi
+        kappa = f_kappa
+        for i in range(k - nd + 1, k + 1):
+            jp = (i - 1) % n_hist
+            _propagate(hist, i % n_hist, hist[jp, H_EY], hist[jp, H_DEY], hist[jp, H_EPSI],
+                       hist[jp, H_EYL], kappa, dpsi_l, lk, dt_s)
+        state[LS_DPSIL] = dpsi_l
+        state[LS_KAPPA] = kappa
+        state[LS_LAST_T] = f_time_s
+        state[LS_NFRAMES] += 1.0
+    state[LS_EY] = hist[j, H_EY]
+    state[LS_DEY] = hist[j, H_DEY]
+    state[LS_EPSI] = hist[j, H_EPSI]
+    state[LS_EYL] = hist[j, H_EYL]
+    state[LS_K] = k + 1
+    out[0] = state[LS_EYL]
+    out[1] = state[LS_DEY]
+    out[2] = state[LS_EPSI]
+    out[3] = yaw_rate_radps
+
+
+class LaneStateEstimator:
+    """Propagates and corrects the lane-keeping error state; see the module docstring.
+
+    Parameters
+    ----------
+    lookahead_m : look-ahead distance L [m].
+    settings : alpha-beta gains.
+    latency_s : ASSUMED camera latency [s], [0, 1]; 0 disables the compensation.
+    dt_s : control step [s] (sizes the odometry buffer; pass the one given to ``update``).
+    """
+
+    def __init__(self, lookahead_m: float, settings: EstimatorSettings = EstimatorSettings(),
+                 latency_s: float = 0.0, dt_s: float = 0.01) -> None:
         self.lookahead_m = float(lookahead_m)
         self.settings = settings
+        self.params = lane_estimator_params(lookahead_m, settings, latency_s)
+        self.latency_s = float(latency_s)
+        self.dt_s = check_range("dt_s", dt_s, 0.0, 1.0, low_open=True, context="LaneStateEstimator")
         self.reset()
 
     def reset(self) -> None:
-        self.e_y = 0.0
-        self.de_y = 0.0
-        self.e_psi = 0.0
-        self.e_yl = 0.0
-        self.dpsi_l = 0.0      # e_psiL - e_psi
-        self.kappa = 0.0
-        self._last_frame_t: float | None = None
-        self._initialised = False
+        self.state = lane_estimator_state()
+        self.hist = lane_estimator_history(self.latency_s, self.dt_s)
+        self._out = np.zeros(4)
+
+    @property
+    def kappa(self) -> float:
+        """Curvature of the last fused frame [1/m]."""
+        return float(self.state[LS_KAPPA])
+
+    @property
+    def frames_fused(self) -> int:
+        return int(self.state[LS_NFRAMES])
 
     def update(self, t_s: float, dt_s: float, frame, yaw_rate_radps: float,
                speed_mps: float) -> np.ndarray:
         """Advance by ``dt_s`` and fuse ``frame`` (a LaneMeasurement) if it is new.
 
-        Returns the state estimate ``[e_yL, de_y, e_psi, r]``.
+        ``t_s`` is kept for the call signature (the kernel counts steps). Returns the state
+        estimate ``[e_yL, de_y, e_psi, r]`` (a new array).
         """
-        # Propagate with the kinematics (only after the first frame initialised the state).
-        if self._initialised:
-            self.e_psi += (yaw_rate_radps - speed_mps * self.kappa) * dt_s
-            self.e_y += self.de_y * dt_s
-            self.e_yl += (self.de_y + self.lookahead_m * yaw_rate_radps
-                          + speed_mps * self.dpsi_l) * dt_s
-        if frame is not None and frame.valid and frame.time_s != self._last_frame_t:
-            st = self.settings
-            if not self._initialised:
-                self.e_y, self.e_psi, self.e_yl = frame.e_y, frame.e_psi, frame.e_yL
-                self.de_y = speed_mps * frame.e_psi  # v_y ~ 0 at start
-                self._initialised = True
-            else:
-                # Time between the two captures (not "now - last capture", which would add
-                # the camera latency and shrink the rate gain).
-                period = frame.time_s - self._last_frame_t if self._last_frame_t is not None else dt_s
-                period = max(period, dt_s)
-                res = frame.e_y - self.e_y
-                self.e_y += st.alpha * res
-                self.de_y += st.beta / period * res
-                self.e_psi += st.alpha * (frame.e_psi - self.e_psi)
-                self.e_yl += st.alpha * (frame.e_yL - self.e_yl)
-            self.dpsi_l = frame.e_psiL - frame.e_psi
-            self.kappa = frame.curvature
-            self._last_frame_t = frame.time_s
-        return np.array([self.e_yl, self.de_y, self.e_psi, yaw_rate_radps])
+        if frame is not None and frame.valid:
+            lane_estimator_step(self.state, self.hist, self.params, float(dt_s),
+                                float(yaw_rate_radps), float(speed_mps), 1.0, float(frame.time_s),
+                                float(frame.e_y), float(frame.e_psi), float(frame.e_yL),
+                                float(frame.e_psiL), float(frame.curvature), self._out)
+        else:
+            lane_estimator_step(self.state, self.hist, self.params, float(dt_s),
+                                float(yaw_rate_radps), float(speed_mps), 0.0, math.nan,
+                                0.0, 0.0, 0.0, 0.0, 0.0, self._out)
+        return self._out.copy()
