@@ -90,6 +90,9 @@ class LmiProblem:
     n_vertices: int
     objective: str
     n_solves: int = 0
+    #: Number of distinct gains Y_g (= n_vertices unless ``gain_index`` ties vertices, e.g.
+    #: the residual product set of :mod:`lpvlane.synthesis.residual`).
+    n_gains: int | None = None
 
     @property
     def lmi_count(self) -> int:
@@ -148,7 +151,7 @@ class LmiProblem:
                 return SolveOutcome(
                     status=status, group=group, solver=solver, compile_s=compile_s,
                     solve_s=solve_s, objective_value=_float_or_none(self.problem.value),
-                    Q=qv[0], Y=[yv[0, p] for p in range(self.n_vertices)],
+                    Q=qv[0], Y=[yv[0, p] for p in range(self.n_gains or self.n_vertices)],
                     sigma=float(sv[0]), eta=float(ev[0]) if self.layout.with_eta else None,
                     solver_errors=errors)
             if status in STATUS_INFEASIBLE:
@@ -256,7 +259,8 @@ def _as_expression(coefs: tuple[np.ndarray, ...], z: cp.Variable, alpha: cp.Para
 
 
 def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: SynthesisSettings,
-                  objective: str | None = None) -> LmiProblem:
+                  objective: str | None = None, *, gain_index: np.ndarray | None = None,
+                  pairs: list[tuple[int, int]] | None = None) -> LmiProblem:
     """Build the Q-form synthesis problem over the (scaled) vertex models ``(A_p, B_p, E_p)``.
 
     The models must already be in the scaled state ``x~ = D^-1 x`` (see
@@ -271,6 +275,12 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
         Objective, weights, gain bound, margins.
     objective : str, optional
         Override of ``settings.objective`` (the searches use ``"feasibility"``).
+    gain_index : (N,) int array, optional
+        Vertex i is closed with gain ``Y_{gain_index[i]}`` (default: its own, ``i``). Vertices
+        of a residual product set share the gain of their eta vertex.
+    pairs : list of (i, j), optional
+        The LMIs ``L_ij + L_ji`` (``L_ii`` for i = j) to impose, where ``L_ij`` closes vertex i
+        with the gain of vertex j; default all pairs i <= j (:func:`vertex_pairs`).
 
     Returns
     -------
@@ -281,10 +291,12 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
     B = np.asarray(B, float)
     E = np.asarray(E, float)
     nv, n = A.shape[0], A.shape[1]
+    gidx = np.arange(nv) if gain_index is None else np.asarray(gain_index, int).reshape(nv)
+    ng = int(gidx.max()) + 1
     objective = objective or settings.objective
     # The max-gamma search and its final design only need a well-defined feasible point.
     inner = "feasibility" if objective == "max-gamma" else objective
-    layout = _Layout(n=n, nv=nv, with_eta=inner == "hinf")
+    layout = _Layout(n=n, nv=ng, with_eta=inner == "hinf")
     z = cp.Variable(layout.size, name="z")
     alpha = cp.Parameter(nonneg=True, name="alpha", value=settings.alpha)
     gamma = cp.Parameter(nonneg=True, name="gamma", value=settings.gamma)
@@ -302,6 +314,7 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
         """Batched L_pq (k, s, s); the objective's border rows follow the gamma block."""
         k = Q.shape[0]
         eye = np.eye(n)
+        q = gidx[q]  # the gain that closes vertex p in this term
         x11 = A[p] @ Q + B[p] @ Y[:, q]
         x11 = x11 + tr(x11) + al * Q + sig[:, None, None] * eye
         rows = [[x11, ga * Q], [ga * Q, -sig[:, None, None] * eye]]
@@ -325,7 +338,7 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
         return np.block(rows)
 
     cons: dict[str, cp.Constraint] = {}
-    for p, q in vertex_pairs(nv):
+    for p, q in (vertex_pairs(nv) if pairs is None else pairs):
         def fun(Q, Y, sig, eta, al, ga, p=p, q=q):
             mat = l_pq(p, q, Q, Y, sig, eta, al, ga)
             return mat if p == q else mat + l_pq(q, p, Q, Y, sig, eta, al, ga)
@@ -340,7 +353,7 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
     cons["Q>=I"] = qexpr >> np.eye(n)
     if settings.gain_bound_rad is not None:
         u2 = settings.gain_bound_rad ** 2
-        for p in range(nv):
+        for p in range(ng):
             def gfun(Q, Y, sig, eta, al, ga, p=p):
                 k = Q.shape[0]
                 return np.block([[np.full((k, 1, 1), u2), Y[:, p]], [tr(Y[:, p]), Q]])
@@ -359,4 +372,4 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
         obj = cp.Minimize(cp.trace(qexpr))
     prob = cp.Problem(obj, list(cons.values()))
     return LmiProblem(problem=prob, z=z, layout=layout, alpha=alpha, gamma=gamma,
-                      constraints=cons, n_vertices=nv, objective=objective)
+                      constraints=cons, n_vertices=nv, objective=objective, n_gains=ng)
