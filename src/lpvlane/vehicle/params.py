@@ -202,6 +202,55 @@ def load_vehicle(name_or_path: str | Path = "bmw_320i", **overrides: object) -> 
     return from_mapping(VehicleParams, data, context=str(path))
 
 
+def with_payload(veh: VehicleParams, payload_kg: float = 0.0, payload_x_m: float = 0.0,
+                 payload_z_m: float = 0.0, cg_height_scale: float = 1.0) -> VehicleParams:
+    """A loaded and/or raised variant of ``veh`` with mass, CG and inertias kept consistent.
+
+    First every height of the sprung body (``cg_height_m``, ``sprung_cg_height_m``) is
+    multiplied by ``cg_height_scale`` (the roll axis stays where the suspension puts it); then a
+    point mass ``payload_kg`` is added to the sprung body, ``payload_x_m`` forward of the
+    (original) CG and ``payload_z_m`` above it, on the centre line:
+
+    * ``mass_kg`` and ``sprung_mass_kg`` grow by ``payload_kg``;
+    * the CG moves forward by ``dx = m_p x_p / m'`` (``lf_m -= dx``, ``lr_m += dx``) and up by
+      ``m_p z_p / m'``; the sprung CG height is the mass-weighted mean of body and payload;
+    * ``yaw_inertia_kgm2`` (about the new CG, parallel-axis theorem):
+      ``I_z + m dx^2 + m_p (x_p - dx)^2``;
+    * ``roll_inertia_kgm2`` (sprung mass about its own new CG):
+      ``I_x + m_s dz_s^2 + m_p (z_p,abs - h_s')^2``.
+
+    The payload's own inertia about its centre is neglected (a point mass). The result is
+    validated (e.g. the roll axis must stay below the sprung CG). Parameters in SI units; the
+    name records the change, e.g. ``bmw_320i+250kg@-0.5,0`` or ``bmw_320i*h1.3``.
+    """
+    ctx = f"vehicle variant of '{veh.name}'"
+    mp = check_range("payload_kg", payload_kg, 0.0, 5000.0, context=ctx)
+    xp = check_range("payload_x_m", payload_x_m, -3.0, 3.0, context=ctx)
+    zp = check_range("payload_z_m", payload_z_m, -veh.cg_height_m, 2.0, context=ctx)
+    sc = check_range("cg_height_scale", cg_height_scale, 0.5, 2.0, context=ctx)
+    name = veh.name
+    h, hs = veh.cg_height_m * sc, veh.sprung_cg_height_m * sc
+    if sc != 1.0:
+        name += f"*h{sc:g}"
+    m, ms = veh.mass_kg, veh.sprung_mass_kg
+    lf, lr, iz, ix = veh.lf_m, veh.lr_m, veh.yaw_inertia_kgm2, veh.roll_inertia_kgm2
+    if mp > 0.0:
+        m2, ms2 = m + mp, ms + mp
+        dx = mp * xp / m2
+        zabs = h + zp  # payload height above ground
+        h2 = (m * h + mp * zabs) / m2
+        hs2 = (ms * hs + mp * zabs) / ms2
+        iz = iz + m * dx**2 + mp * (xp - dx) ** 2
+        ix = ix + ms * (hs2 - hs) ** 2 + mp * (zabs - hs2) ** 2
+        lf, lr, m, ms, h, hs = lf - dx, lr + dx, m2, ms2, h2, hs2
+        name += f"+{mp:g}kg@{xp:g},{zp:g}"
+    if name == veh.name:
+        return veh
+    return veh.replace(name=name, mass_kg=m, sprung_mass_kg=ms, lf_m=lf, lr_m=lr,
+                       cg_height_m=h, sprung_cg_height_m=hs, yaw_inertia_kgm2=iz,
+                       roll_inertia_kgm2=ix)
+
+
 def vehicle(name_or_path: str | Path = "bmw_320i", **overrides: object) -> VehicleParams:
     """Small factory alias of :func:`load_vehicle` (python-control style)."""
     return load_vehicle(name_or_path, **overrides)

@@ -5,7 +5,11 @@ lateral force (see :mod:`lpvlane.conventions`). Pacejka's coefficient sets use t
 convention, where a positive slip angle ``alpha_t = atan(V_cy / |V_cx|)`` gives a negative force;
 hence ``alpha_t = -alpha`` internally and the lateral force itself needs no sign change (both are
 along the wheel's +y). Longitudinal slip ``kappa = (omega R - V_x) / |V_x|`` (positive when
-driving) is the same in both. Camber is zero and all scaling factors lambda are one.
+driving) is the same in both. Camber is zero. Of the Magic Formula's scaling factors two are
+used, both 1 by default: ``LMUY`` (lambda_muy, multiplies the lateral friction coefficient
+mu_y wherever it appears in MF 5.2, i.e. the peak D_y, the vertical shift S_Vy and the
+combined-slip S_Vyk) and ``LKYA``
+(lambda_Kya, multiplies the cornering stiffness K_ya); all other lambda are one.
 
 The numerics are plain scalar functions compiled with numba so the full-vehicle plant can call
 them from its kernel; :class:`TyreParams` packs the coefficients into the array they read
@@ -24,7 +28,9 @@ import numpy as np
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_choice, check_positive, check_range, from_mapping, read_toml
 
-#: Order of the coefficients in :meth:`TyreParams.as_array`; the last entry is the load-model flag.
+#: Order of the coefficients in :meth:`TyreParams.as_array`: the MF coefficients, the load-model
+#: flag, then the scaling factors lambda_muy, lambda_Kya (appended last so that the older
+#: layout's indices are unchanged).
 COEFFICIENT_NAMES: tuple[str, ...] = (
     "FNOMIN",
     "PCX1", "PDX1", "PDX2", "PEX1", "PEX2", "PEX3", "PEX4", "PKX1", "PKX2", "PKX3",
@@ -35,12 +41,13 @@ COEFFICIENT_NAMES: tuple[str, ...] = (
     "RBY1", "RBY2", "RBY3", "RCY1", "REY1", "REY2", "RHY1", "RHY2",
     "RVY1", "RVY2", "RVY4", "RVY5", "RVY6",
     "LOAD_PROPORTIONAL",
+    "LMUY", "LKYA",
 )
 _I = {name: i for i, name in enumerate(COEFFICIENT_NAMES)}
 (FNOMIN, PCX1, PDX1, PDX2, PEX1, PEX2, PEX3, PEX4, PKX1, PKX2, PKX3, PHX1, PHX2, PVX1, PVX2,
  PCY1, PDY1, PDY2, PEY1, PEY2, PEY3, PKY1, PKY2, PHY1, PHY2, PVY1, PVY2,
  RBX1, RBX2, RCX1, REX1, REX2, RHX1, RBY1, RBY2, RBY3, RCY1, REY1, REY2, RHY1, RHY2,
- RVY1, RVY2, RVY4, RVY5, RVY6, LOAD_PROPORTIONAL) = range(len(COEFFICIENT_NAMES))
+ RVY1, RVY2, RVY4, RVY5, RVY6, LOAD_PROPORTIONAL, LMUY, LKYA) = range(len(COEFFICIENT_NAMES))
 
 LOAD_MODELS: tuple[str, ...] = ("mf52", "proportional")
 
@@ -53,6 +60,8 @@ class TyreParams:
     ``K_y = PKY1 F_z``), which makes the lateral force exactly proportional to ``F_z`` as in the
     CommonRoad tyre; it exists for the peer comparison, not for design work.
     ``relax_lat_m`` / ``relax_long_m`` are first-order relaxation lengths [m] (0 disables).
+    ``LMUY`` / ``LKYA`` are the Magic Formula's scaling factors lambda_muy (lateral friction)
+    and lambda_Kya (cornering stiffness), in (0, 3], default 1 (see :meth:`scaled`).
     """
 
     name: str
@@ -105,6 +114,8 @@ class TyreParams:
     UNLOADED_RADIUS: float = 0.31
     RELAX_LAT_M: float = 0.0
     RELAX_LONG_M: float = 0.0
+    LMUY: float = 1.0
+    LKYA: float = 1.0
     load_model: str = "mf52"
 
     def __post_init__(self) -> None:
@@ -114,6 +125,8 @@ class TyreParams:
         check_positive("PCY1", self.PCY1, context=ctx)
         check_positive("PKY2", self.PKY2, context=ctx)
         check_choice("load_model", self.load_model, LOAD_MODELS, context=ctx)
+        check_range("LMUY", self.LMUY, 0.0, 3.0, low_open=True, context=ctx)
+        check_range("LKYA", self.LKYA, 0.0, 3.0, low_open=True, context=ctx)
         for f in fields(self):
             if f.name not in ("name", "load_model"):
                 check_range(f.name, getattr(self, f.name), context=ctx)  # finite numbers
@@ -123,9 +136,33 @@ class TyreParams:
 
     def as_array(self) -> np.ndarray:
         """Coefficients in :data:`COEFFICIENT_NAMES` order, for the compiled kernels."""
-        vals = [float(getattr(self, n)) for n in COEFFICIENT_NAMES[:-1]]
+        vals = [float(getattr(self, n)) for n in COEFFICIENT_NAMES[:LOAD_PROPORTIONAL]]
         vals.append(1.0 if self.load_model == "proportional" else 0.0)
+        vals += [float(self.LMUY), float(self.LKYA)]
         return np.asarray(vals, dtype=np.float64)
+
+    def scaled(self, friction_scale: float = 1.0, stiffness_scale: float = 1.0) -> "TyreParams":
+        """Copy with lambda_muy and lambda_Kya multiplied by the given factors (both > 0).
+
+        ``friction_scale = 0.6`` is a 40 % lower lateral grip, ``stiffness_scale = 0.8`` a
+        20 % lower cornering stiffness; the name records the change (``name*mu0.6*K0.8``).
+        """
+        import dataclasses
+
+        fs = check_range("tyre_friction_scale", friction_scale, 0.0, 3.0, low_open=True,
+                         context=f"tyre '{self.name}'")
+        ks = check_range("tyre_stiffness_scale", stiffness_scale, 0.0, 3.0, low_open=True,
+                         context=f"tyre '{self.name}'")
+        if fs == 1.0 and ks == 1.0:
+            return self
+        tag = (f"*mu{fs:g}" if fs != 1.0 else "") + (f"*K{ks:g}" if ks != 1.0 else "")
+        return dataclasses.replace(self, name=self.name + tag, LMUY=self.LMUY * fs,
+                                   LKYA=self.LKYA * ks)
+
+    @property
+    def peak_friction(self) -> float:
+        """Lateral friction coefficient mu_y = |PDY1| LMUY at the nominal load [-]."""
+        return abs(self.PDY1) * self.LMUY
 
     def with_load_model(self, load_model: str) -> "TyreParams":
         """Copy with another load model (``"mf52"`` or ``"proportional"``)."""
@@ -158,15 +195,16 @@ def _dfz(c: np.ndarray, fz: float) -> float:
 def _lateral_coeffs(c: np.ndarray, fz: float, dfz: float) -> tuple[float, float, float, float, float, float]:
     """B, C, D, E_base(+/-), SH, SV of the pure lateral force (TYDEX)."""
     cy = c[PCY1]
-    mu_y = c[PDY1] + c[PDY2] * dfz
+    mu_y = (c[PDY1] + c[PDY2] * dfz) * c[LMUY]
     dy = mu_y * fz
     if c[LOAD_PROPORTIONAL] > 0.5:
-        kya = c[PKY1] * fz
+        kya = c[PKY1] * fz * c[LKYA]
     else:
-        kya = c[PKY1] * c[FNOMIN] * math.sin(2.0 * math.atan(fz / (c[PKY2] * c[FNOMIN])))
+        kya = (c[PKY1] * c[FNOMIN] * math.sin(2.0 * math.atan(fz / (c[PKY2] * c[FNOMIN])))
+               * c[LKYA])
     by = kya / (cy * dy + 1e-12 * (1.0 if dy >= 0 else -1.0))
     sh = c[PHY1] + c[PHY2] * dfz
-    sv = fz * (c[PVY1] + c[PVY2] * dfz)
+    sv = fz * (c[PVY1] + c[PVY2] * dfz) * c[LMUY]
     e0 = c[PEY1] + c[PEY2] * dfz
     return by, cy, dy, e0, sh, sv
 
@@ -248,7 +286,7 @@ def forces_combined(c: np.ndarray, fz: float, alpha: float, kappa: float) -> tup
     gxa = _weight(bxa, c[RCX1], c[REX1] + c[REX2] * dfz, alpha_t, c[RHX1])
     byk = c[RBY1] * math.cos(math.atan(c[RBY2] * (alpha_t - c[RBY3])))
     gyk = _weight(byk, c[RCY1], c[REY1] + c[REY2] * dfz, kappa, c[RHY1] + c[RHY2] * dfz)
-    mu_y = c[PDY1] + c[PDY2] * dfz
+    mu_y = (c[PDY1] + c[PDY2] * dfz) * c[LMUY]
     dvyk = mu_y * fz * (c[RVY1] + c[RVY2] * dfz) * math.cos(math.atan(c[RVY4] * alpha_t))
     svyk = dvyk * math.sin(c[RVY5] * math.atan(c[RVY6] * kappa))
     return gxa * fx0, gyk * fy0 + svyk
@@ -411,6 +449,7 @@ def forces_combined4(c: np.ndarray, fz: np.ndarray, alpha: np.ndarray, kappa: np
     pcy1, pdy1, pdy2 = c[PCY1], c[PDY1], c[PDY2]
     pey1, pey2, pey3 = c[PEY1], c[PEY2], c[PEY3]
     pky1, pky2 = c[PKY1], c[PKY2]
+    lmuy, lkya = c[LMUY], c[LKYA]
     phy1, phy2, pvy1, pvy2 = c[PHY1], c[PHY2], c[PVY1], c[PVY2]
     rbx1, rbx2, rcx1, rex1, rex2, rhx1 = c[RBX1], c[RBX2], c[RCX1], c[REX1], c[REX2], c[RHX1]
     rby1, rby2, rby3, rcy1 = c[RBY1], c[RBY2], c[RBY3], c[RCY1]
@@ -443,16 +482,17 @@ def forces_combined4(c: np.ndarray, fz: np.ndarray, alpha: np.ndarray, kappa: np
         ex = 1.0 if ex > 1.0 else ex
         fx0 = dxx * _sin_fast(pcx1 * _mf_curve_arg(bx, ex, xk)) + f * (pvx1 + pvx2 * dfz)
         # --- pure lateral (TYDEX slip angle)
-        mu_y = pdy1 + pdy2 * dfz
+        mu_y = (pdy1 + pdy2 * dfz) * lmuy
         dy = mu_y * f
         zk = f / (pky2 * fnom)
-        kya = pky1 * f if prop else pky1 * fnom * (2.0 * zk / (1.0 + zk * zk))  # sin(2 atan z)
+        # sin(2 atan z) = 2 z / (1 + z^2)
+        kya = lkya * (pky1 * f if prop else pky1 * fnom * (2.0 * zk / (1.0 + zk * zk)))
         by = kya / (pcy1 * dy + (1e-12 if dy >= 0.0 else -1e-12))
         xa = alpha_t + phy1 + phy2 * dfz
         sgn = 1.0 if xa >= 0.0 else -1.0
         ey = (pey1 + pey2 * dfz) * (1.0 - pey3 * sgn)
         ey = 1.0 if ey > 1.0 else ey
-        fy0 = dy * _sin_fast(pcy1 * _mf_curve_arg(by, ey, xa)) + f * (pvy1 + pvy2 * dfz)
+        fy0 = dy * _sin_fast(pcy1 * _mf_curve_arg(by, ey, xa)) + f * (pvy1 + pvy2 * dfz) * lmuy
         # --- combined-slip weights; cos(atan u) = 1 / sqrt(1 + u^2)
         u = rbx2 * k
         bxa = rbx1 / math.sqrt(1.0 + u * u)
