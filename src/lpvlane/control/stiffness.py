@@ -1,0 +1,394 @@
+"""Online estimation of the axle cornering stiffness 2C_f, 2C_r from signals a car has.
+
+Inputs at every control step: IMU yaw rate ``r`` and lateral acceleration ``a_y``, the measured
+road-wheel angle ``delta`` (steering-angle sensor), the wheel-speed ``V_x`` and the lane-state
+estimate (``de_y``, ``e_psi``) of :mod:`lpvlane.control.estimator`, which gives the lateral
+velocity ``v_y = (de_y - V_x sin e_psi) / cos e_psi``. Stiffness is AXLE stiffness in N/rad
+(``theta_2 = 2C_f``, ``theta_4 = 2C_r`` of :mod:`lpvlane.conventions`), i.e. the plant's
+``cf_axle_nprad`` / ``cr_axle_nprad``.
+
+Model (single track, linear tyres)
+----------------------------------
+Axle forces from the force and moment balance ``m a_y = F_f + F_r``,
+``I_z r' = l_f F_f - l_r F_r``::
+
+    F_f = (m l_r a_y + I_z r') / L,    F_r = (m l_f a_y - I_z r') / L      (L = l_f + l_r)
+
+with slip angles ``alpha_f = delta - (v_y + l_f r) / V_x``, ``alpha_r = (l_r r - v_y) / V_x`` and
+``F = C alpha``. In the compliances ``w = 1/C`` two linear regressions follow:
+
+1. ``delta - L r / V_x = F_f w_f - F_r w_r`` (``alpha_f - alpha_r``: no ``v_y`` needed, exact
+   for the model; on a steady curve this only fixes the understeer combination
+   ``l_r w_f - l_f w_r``, transients (``r' != 0``) separate the axles);
+2. ``(l_r r - v_y) / V_x = F_r w_r`` (uses the camera-derived ``v_y``, weighted by its
+   uncertainty; this separates the axles on a steady curve).
+
+The unknowns are the normalised compliances ``g = w / w_nominal`` (1 at the nominal stiffness),
+estimated by a Kalman filter with a random-walk model (recursive least squares with a bounded
+covariance instead of exponential forgetting, so that an unexcited direction neither winds up nor
+drifts). ``r'`` is the derivative of the filtered yaw rate; EVERY signal of the regressions goes
+through the same low-pass (two first-order stages of ``filter_tau_s``) so that the filter lag
+cancels between the two sides; the derivative is a backward difference, the other signals are
+averaged over the same step (both then refer to the middle of the step).
+
+Gating: an update needs ``ay_min_mps2 <= |a_y,filtered| <= ay_max_mps2`` (no information on a
+straight; non-linear tyres above) and ``V_x >= speed_min_mps``. Bounds: the estimate is clipped to
+``[bound_low_rel, bound_high_rel] x nominal`` (counted). Fallback: a non-finite estimate or
+covariance resets to the nominal stiffness and the initial covariance (counted); the loop goes
+on.
+
+Tuning (defaults)
+-----------------
+* ``filter_tau_s = 0.05`` s per stage: removes the 100 Hz step noise of ``r'`` while keeping the
+  curve entry (1-3 s) in band.
+* ``ay_min_mps2 = 0.5``: below 0.05 g the slip angles (< 0.005 rad) are of the order of the
+  model error; ``ay_max_mps2 = 6``: the secant stiffness drops by > 10 % above ~0.6 g.
+* ``sigma_model_rad = 3e-4``: std of the error of regression 1 (lumping of the four wheels,
+  relaxation, the secant/tangent difference at moderate a_y).
+* ``sigma_vy_mps = 0.02``: std of the camera-derived ``v_y``; regression 2 gets
+  ``sigma_model^2 + (sigma_vy / V_x)^2``.
+* ``initial_std_rel = 0.3``: prior std of ``g`` (30 % of nominal); the covariance never grows
+  above it.
+* ``random_walk_rel = 0.05`` 1/sqrt(s): how fast the stiffness may change (load, temperature);
+  the filter forgets an old curve in about ``(initial_std_rel / random_walk_rel)^2 = 36`` s.
+
+Numba kernel (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
+-------------------------------------------------------------------------
+``stiffness_estimator_step(state, params, dt_s, yaw_rate_radps, ay_mps2, steer_rad, speed_mps,
+de_y_mps, e_psi_rad, lane_valid, out) -> None``; writes ``out`` (2,) = ``[2C_f, 2C_r]`` [N/rad]
+(the estimate after this step). All float64.
+
+* ``state`` (SS_SIZE,): ``[g_f, g_r, P_ff, P_fr, P_rr, r filter stage 1, r stage 2, a_y 1, a_y 2,
+  z_a 1, z_a 2, z_r 1, z_r 2, previous stage-2 values of r, a_y, z_a, z_r, initialised,
+  updates, fallbacks, bound hits, steps]`` (``z_a = delta - L r / V_x``,
+  ``z_r = (l_r r - v_y) / V_x``) (indices ``SS_*``); create with
+  :func:`stiffness_estimator_state`.
+* ``params`` (SP_SIZE,): see ``SP_*`` and :func:`stiffness_estimator_params`.
+* ``lane_valid`` 1.0 when ``de_y``/``e_psi`` come from an initialised lane estimate (else
+  regression 2 is skipped).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from lpvlane.errors import ParameterError
+from lpvlane.validation import check_range
+from lpvlane.vehicle.params import VehicleParams
+from lpvlane.vehicle.tyre import TyreParams, axle_cornering_stiffness
+
+# --- kernel layouts ------------------------------------------------------------------------
+(SS_GF, SS_GR, SS_PFF, SS_PFR, SS_PRR, SS_R1, SS_R2, SS_AY1, SS_AY2, SS_ZA1, SS_ZA2, SS_ZR1,
+ SS_ZR2, SS_R2P, SS_AY2P, SS_ZA2P, SS_ZR2P, SS_INIT, SS_UPDATES, SS_FALLBACKS, SS_BOUND_HITS,
+ SS_STEPS) = range(22)
+SS_SIZE = 22
+(SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
+ SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY) = range(17)
+SP_SIZE = 17
+
+
+@dataclass(frozen=True)
+class StiffnessSettings:
+    """Tuning of the online axle-stiffness estimator (see the module docstring).
+
+    Attributes
+    ----------
+    cf_nominal_nprad, cr_nominal_nprad : nominal axle stiffness 2C_f, 2C_r [N/rad], > 0, or
+        None for the static-load stiffness of the plant's tyre WITHOUT its friction/stiffness
+        scaling factors (the tyre as specified; the scaling stands for the road and tyre
+        condition the controller does not know).
+    filter_tau_s : time constant of each of the two low-pass stages [s], (0, 1].
+    ay_min_mps2 : smallest |a_y| with an update [m/s^2], [0, 5].
+    ay_max_mps2 : largest |a_y| with an update [m/s^2], (ay_min, 15].
+    speed_min_mps : smallest V_x with an update [m/s], [1, 50].
+    sigma_model_rad : std of the slip-angle regression error [rad], (0, 0.1].
+    sigma_vy_mps : std of the camera-derived lateral velocity [m/s], (0, 5].
+    use_lateral_velocity : use regression 2 (camera-derived v_y).
+    initial_std_rel : prior and largest std of the normalised compliance [-], (0, 2].
+    random_walk_rel : random-walk std of the normalised compliance [1/sqrt(s)], [0, 1].
+    bound_low_rel, bound_high_rel : physical bounds relative to nominal, (0, 1] and [1, 10]
+        (a bound that excludes the nominal value is an error).
+    """
+
+    cf_nominal_nprad: float | None = None
+    cr_nominal_nprad: float | None = None
+    filter_tau_s: float = 0.05
+    ay_min_mps2: float = 0.5
+    ay_max_mps2: float = 6.0
+    speed_min_mps: float = 5.0
+    sigma_model_rad: float = 3e-4
+    sigma_vy_mps: float = 0.02
+    use_lateral_velocity: bool = True
+    initial_std_rel: float = 0.3
+    random_walk_rel: float = 0.05
+    bound_low_rel: float = 0.3
+    bound_high_rel: float = 2.0
+
+    def __post_init__(self) -> None:
+        c = "StiffnessSettings"
+        for nm in ("cf_nominal_nprad", "cr_nominal_nprad"):
+            v = getattr(self, nm)
+            if v is not None:
+                check_range(nm, v, 1e3, 1e7, context=c)
+        check_range("filter_tau_s", self.filter_tau_s, 0.0, 1.0, low_open=True, context=c)
+        check_range("ay_min_mps2", self.ay_min_mps2, 0.0, 5.0, context=c)
+        check_range("ay_max_mps2", self.ay_max_mps2, self.ay_min_mps2, 15.0, low_open=True,
+                    context=c)
+        check_range("speed_min_mps", self.speed_min_mps, 1.0, 50.0, context=c)
+        check_range("sigma_model_rad", self.sigma_model_rad, 0.0, 0.1, low_open=True, context=c)
+        check_range("sigma_vy_mps", self.sigma_vy_mps, 0.0, 5.0, low_open=True, context=c)
+        if not isinstance(self.use_lateral_velocity, bool):
+            raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
+                                 "true or false", c)
+        check_range("initial_std_rel", self.initial_std_rel, 0.0, 2.0, low_open=True, context=c)
+        check_range("random_walk_rel", self.random_walk_rel, 0.0, 1.0, context=c)
+        if not (isinstance(self.bound_low_rel, (int, float)) and self.bound_low_rel <= 1.0):
+            raise ParameterError("bound_low_rel", self.bound_low_rel,
+                                 "a number in (0, 1] (the bounds must include the nominal "
+                                 "stiffness, 1 x nominal)", c)
+        check_range("bound_low_rel", self.bound_low_rel, 0.0, 1.0, low_open=True, context=c)
+        if not (isinstance(self.bound_high_rel, (int, float)) and self.bound_high_rel >= 1.0):
+            raise ParameterError("bound_high_rel", self.bound_high_rel,
+                                 "a number in [1, 10] (the bounds must include the nominal "
+                                 "stiffness, 1 x nominal)", c)
+        check_range("bound_high_rel", self.bound_high_rel, 1.0, 10.0, context=c)
+
+
+def nominal_axle_stiffness(vehicle: VehicleParams, tyre: TyreParams,
+                           settings: StiffnessSettings = StiffnessSettings()) -> tuple[float, float]:
+    """(2C_f, 2C_r) [N/rad] the estimator starts from and falls back to.
+
+    The settings' explicit values, else the static-load stiffness of ``tyre`` with its
+    scaling factors LMUY, LKYA reset to 1.
+    """
+    spec = dataclasses.replace(tyre, LMUY=1.0, LKYA=1.0)
+    ff, fr = vehicle.static_axle_loads_n
+    cf = settings.cf_nominal_nprad
+    cr = settings.cr_nominal_nprad
+    if cf is None:
+        cf = axle_cornering_stiffness(spec, ff / 2, ff / 2)
+    if cr is None:
+        cr = axle_cornering_stiffness(spec, fr / 2, fr / 2)
+    return float(cf), float(cr)
+
+
+def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
+                               cr_nominal_nprad: float,
+                               settings: StiffnessSettings = StiffnessSettings()) -> np.ndarray:
+    """Kernel parameter vector (layout ``SP_*``)."""
+    st = settings
+    p = np.zeros(SP_SIZE)
+    p[SP_M] = vehicle.mass_kg
+    p[SP_IZ] = vehicle.yaw_inertia_kgm2
+    p[SP_LF] = vehicle.lf_m
+    p[SP_LR] = vehicle.lr_m
+    p[SP_CF0] = check_range("cf_nominal_nprad", cf_nominal_nprad, 1e3, 1e7, context="stiffness")
+    p[SP_CR0] = check_range("cr_nominal_nprad", cr_nominal_nprad, 1e3, 1e7, context="stiffness")
+    p[SP_TAU] = st.filter_tau_s
+    p[SP_AYMIN] = st.ay_min_mps2
+    p[SP_AYMAX] = st.ay_max_mps2
+    p[SP_VMIN] = st.speed_min_mps
+    p[SP_SIGMA] = st.sigma_model_rad
+    p[SP_SIGMA_VY] = st.sigma_vy_mps
+    p[SP_P0] = st.initial_std_rel
+    p[SP_Q] = st.random_walk_rel
+    p[SP_LOW] = st.bound_low_rel
+    p[SP_HIGH] = st.bound_high_rel
+    p[SP_USE_VY] = 1.0 if st.use_lateral_velocity else 0.0
+    return p
+
+
+@numba.njit(cache=True)
+def _reset_nominal(state: np.ndarray, params: np.ndarray) -> None:
+    p0 = params[SP_P0] * params[SP_P0]
+    state[SS_GF] = 1.0
+    state[SS_GR] = 1.0
+    state[SS_PFF] = p0
+    state[SS_PFR] = 0.0
+    state[SS_PRR] = p0
+
+
+def stiffness_estimator_state(params: np.ndarray) -> np.ndarray:
+    """Fresh kernel state at the nominal stiffness."""
+    s = np.zeros(SS_SIZE)
+    _reset_nominal(s, params)
+    return s
+
+
+@numba.njit(cache=True)
+def _kf_update(state: np.ndarray, h0: float, h1: float, resid: float, var: float) -> None:
+    """Scalar Kalman update of (g_f, g_r) with regressor (h0, h1) and innovation ``resid``."""
+    pff = state[SS_PFF]
+    pfr = state[SS_PFR]
+    prr = state[SS_PRR]
+    ph0 = pff * h0 + pfr * h1
+    ph1 = pfr * h0 + prr * h1
+    s = h0 * ph0 + h1 * ph1 + var
+    k0 = ph0 / s
+    k1 = ph1 / s
+    state[SS_GF] += k0 * resid
+    state[SS_GR] += k1 * resid
+    state[SS_PFF] = pff - k0 * ph0
+    state[SS_PFR] = pfr - k0 * ph1
+    state[SS_PRR] = prr - k1 * ph1
+
+
+@numba.njit(cache=True)
+def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
+                             yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
+                             speed_mps: float, de_y_mps: float, e_psi_rad: float,
+                             lane_valid: float, out: np.ndarray) -> None:
+    """One control step of the stiffness estimator (layouts in the module docstring)."""
+    m = params[SP_M]
+    iz = params[SP_IZ]
+    lf = params[SP_LF]
+    lr = params[SP_LR]
+    wb = lf + lr
+    vx = speed_mps if speed_mps > 0.1 else 0.1
+    za = steer_rad - wb * yaw_rate_radps / vx
+    vy = (de_y_mps - vx * math.sin(e_psi_rad)) / math.cos(e_psi_rad)
+    zr = (lr * yaw_rate_radps - vy) / vx
+    if not (math.isfinite(za) and math.isfinite(zr) and math.isfinite(ay_mps2)):
+        # A broken sensor sample: no filter update (the filters would carry the NaN).
+        held = state[SS_INIT] > 0.5
+        za = state[SS_ZA2] if held else 0.0
+        zr = state[SS_ZR2] if held else 0.0
+        ay_in = state[SS_AY2] if held else 0.0
+        r_in = state[SS_R2] if held else 0.0
+        valid_in = False
+    else:
+        ay_in = ay_mps2
+        r_in = yaw_rate_radps
+        valid_in = True
+    a = dt_s / (params[SP_TAU] + dt_s)
+    if state[SS_INIT] < 0.5:
+        state[SS_R1] = r_in
+        state[SS_R2] = r_in
+        state[SS_AY1] = ay_in
+        state[SS_AY2] = ay_in
+        state[SS_ZA1] = za
+        state[SS_ZA2] = za
+        state[SS_ZR1] = zr
+        state[SS_ZR2] = zr
+        state[SS_INIT] = 1.0
+    state[SS_R2P] = state[SS_R2]
+    state[SS_AY2P] = state[SS_AY2]
+    state[SS_ZA2P] = state[SS_ZA2]
+    state[SS_ZR2P] = state[SS_ZR2]
+    state[SS_R1] += a * (r_in - state[SS_R1])
+    state[SS_R2] += a * (state[SS_R1] - state[SS_R2])
+    state[SS_AY1] += a * (ay_in - state[SS_AY1])
+    state[SS_AY2] += a * (state[SS_AY1] - state[SS_AY2])
+    state[SS_ZA1] += a * (za - state[SS_ZA1])
+    state[SS_ZA2] += a * (state[SS_ZA1] - state[SS_ZA2])
+    state[SS_ZR1] += a * (zr - state[SS_ZR1])
+    state[SS_ZR2] += a * (state[SS_ZR1] - state[SS_ZR2])
+    state[SS_STEPS] += 1.0
+
+    # Prediction: random walk, covariance bounded by the prior.
+    p0 = params[SP_P0] * params[SP_P0]
+    q = params[SP_Q] * params[SP_Q] * dt_s
+    state[SS_PFF] += q
+    state[SS_PRR] += q
+    big = max(state[SS_PFF], state[SS_PRR]) / p0
+    if big > 1.0:
+        state[SS_PFF] /= big
+        state[SS_PFR] /= big
+        state[SS_PRR] /= big
+
+    ayf = 0.5 * (state[SS_AY2] + state[SS_AY2P])
+    if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
+            and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):
+        rdot = (state[SS_R2] - state[SS_R2P]) / dt_s
+        ff = (m * lr * ayf + iz * rdot) / wb
+        fr = (m * lf * ayf - iz * rdot) / wb
+        wf0 = 1.0 / params[SP_CF0]
+        wr0 = 1.0 / params[SP_CR0]
+        sig = params[SP_SIGMA]
+        # Regression 1: alpha_f - alpha_r = F_f w_f - F_r w_r.
+        h0 = ff * wf0
+        h1 = -fr * wr0
+        y1 = 0.5 * (state[SS_ZA2] + state[SS_ZA2P])
+        _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], sig * sig)
+        if params[SP_USE_VY] > 0.5 and lane_valid > 0.5:
+            # Regression 2: alpha_r = F_r w_r with the camera-derived lateral velocity.
+            h1 = fr * wr0
+            y2 = 0.5 * (state[SS_ZR2] + state[SS_ZR2P])
+            sv = params[SP_SIGMA_VY] / vx
+            _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR], sig * sig + sv * sv)
+        state[SS_UPDATES] += 1.0
+    # Fallback and bounds (g is a compliance ratio: stiffness = nominal / g).
+    ok = (math.isfinite(state[SS_GF]) and math.isfinite(state[SS_GR])
+          and math.isfinite(state[SS_PFF]) and math.isfinite(state[SS_PFR])
+          and math.isfinite(state[SS_PRR]) and state[SS_PFF] > 0.0 and state[SS_PRR] > 0.0)
+    if not ok:
+        _reset_nominal(state, params)
+        state[SS_FALLBACKS] += 1.0
+    g_lo = 1.0 / params[SP_HIGH]
+    g_hi = 1.0 / params[SP_LOW]
+    hit = False
+    for i in (SS_GF, SS_GR):
+        if state[i] < g_lo:
+            state[i] = g_lo
+            hit = True
+        elif state[i] > g_hi:
+            state[i] = g_hi
+            hit = True
+    if hit:
+        state[SS_BOUND_HITS] += 1.0
+    out[0] = params[SP_CF0] / state[SS_GF]
+    out[1] = params[SP_CR0] / state[SS_GR]
+
+
+class StiffnessEstimator:
+    """Thin Python wrapper of :func:`stiffness_estimator_step` (one per run).
+
+    Parameters
+    ----------
+    vehicle : the vehicle (mass, yaw inertia, axle distances).
+    cf_nominal_nprad, cr_nominal_nprad : nominal axle stiffness [N/rad]
+        (see :func:`nominal_axle_stiffness`).
+    settings : StiffnessSettings.
+    """
+
+    def __init__(self, vehicle: VehicleParams, cf_nominal_nprad: float, cr_nominal_nprad: float,
+                 settings: StiffnessSettings = StiffnessSettings()) -> None:
+        self.settings = settings
+        self.params = stiffness_estimator_params(vehicle, cf_nominal_nprad, cr_nominal_nprad,
+                                                 settings)
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = stiffness_estimator_state(self.params)
+        self._out = np.array([self.params[SP_CF0], self.params[SP_CR0]])
+
+    def update(self, dt_s: float, yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
+               speed_mps: float, de_y_mps: float = 0.0, e_psi_rad: float = 0.0,
+               lane_valid: bool = False) -> tuple[float, float]:
+        """Advance one step; returns the estimate (2C_f, 2C_r) [N/rad]."""
+        stiffness_estimator_step(self.state, self.params, float(dt_s), float(yaw_rate_radps),
+                                 float(ay_mps2), float(steer_rad), float(speed_mps),
+                                 float(de_y_mps), float(e_psi_rad), 1.0 if lane_valid else 0.0,
+                                 self._out)
+        return float(self._out[0]), float(self._out[1])
+
+    @property
+    def estimate_nprad(self) -> tuple[float, float]:
+        return float(self._out[0]), float(self._out[1])
+
+    @property
+    def updates(self) -> int:
+        return int(self.state[SS_UPDATES])
+
+    @property
+    def fallbacks(self) -> int:
+        return int(self.state[SS_FALLBACKS])
+
+    @property
+    def bound_hits(self) -> int:
+        return int(self.state[SS_BOUND_HITS])
