@@ -28,71 +28,113 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
     "campaign": ("lpvlane.experiments.campaign", "cli_campaign",
                  "sensitivity of the LTI-vs-LPV comparison to the common synthesis settings"),
     "validate-plant": ("lpvlane.plant.validation", "cli_validate_plant",
-                       "check the full-vehicle plant against CommonRoad's MB model"),
+                       "check the full-vehicle plant against CommonRoad's MB model "
+                       "(needs the extra lpvlane[validation])"),
+    "plot": ("lpvlane.experiments.plot", "cli_plot",
+             "plot one or more runs (e_y, heading, steering, speed, roll, scheduling)"),
+    "config": ("lpvlane.experiments.config", "cli_config",
+               "check a config file and print the effective settings (or the key reference)"),
 }
+
+#: Optional packages of a command: (import name, extra that installs it).
+EXTRAS: dict[str, tuple[str, str]] = {"validate-plant": ("vehiclemodels", "validation")}
+
+#: Commands that may run for minutes: a heartbeat on stderr while they are silent.
+LONG_COMMANDS: tuple[str, ...] = ("collect", "design", "reproduce", "campaign", "validate-plant")
+
+_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="lpvlane",
-        description="Robust LPV lane keeping with PCA-based scheduling-variable reduction.",
+        prog="lpvlane", formatter_class=_FMT,
+        description="Robust LPV lane keeping with PCA-based scheduling-variable reduction. "
+                    "Pipeline: collect -> reduce -> design -> simulate -> plot; reproduce runs "
+                    "it all and writes report.html. Settings: one TOML schema for every "
+                    "--config (docs/config.md, `lpvlane config --markdown`).",
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("collect", help=HANDLERS["collect"][2])
+    def add(name: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=HANDLERS[name][2], description=HANDLERS[name][2],
+                              formatter_class=_FMT)
+
+    p = add("collect")
     p.add_argument("--out", default="theta.npz", help="output file (.npz)")
     p.add_argument("--seed", type=int, default=0, help="random seed (deterministic runs)")
     p.add_argument("--rate-hz", type=float, default=10.0, help="sampling rate of theta [Hz]")
-    p.add_argument("--n-roads", type=int, default=None, help="number of highway roads")
+    p.add_argument("--n-roads", type=int, default=None,
+                   help="number of highway roads (None: 6, or 2 with --quick)")
     p.add_argument("--quick", action="store_true", help="short collection (tests)")
     p.add_argument("--vehicle", default="bmw_320i", help="vehicle preset name or TOML path")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
 
-    p = sub.add_parser("reduce", help=HANDLERS["reduce"][2])
+    p = add("reduce")
     p.add_argument("theta", help="theta.npz from `lpvlane collect`")
     p.add_argument("--out", default="reduction.json", help="output file (.json)")
-    p.add_argument("--m", type=int, default=3, help="reduced dimension m (default 3)")
+    p.add_argument("--m", type=int, default=3, choices=range(1, 6), metavar="{1..5}",
+                   help="reduced dimension m, an integer in [1, l] with l = 5")
     p.add_argument("--v-threshold", type=float, default=None,
                    help="choose the smallest m with v_m >= this instead of --m")
     p.add_argument("--polytope", default="tight-simplex",
                    choices=["tight-simplex", "corner-simplex", "box"], help="polytope type")
-    p.add_argument("--normalization", default="minmax", choices=["minmax", "zscore"])
+    p.add_argument("--normalization", default="minmax", choices=["minmax", "zscore"],
+                   help="normalisation of theta before the PCA")
     p.add_argument("--figures", default=None, help="folder for the reduction figures")
 
-    p = sub.add_parser("design", help=HANDLERS["design"][2])
+    p = add("design")
     p.add_argument("reduction", help="reduction.json from `lpvlane reduce`")
     p.add_argument("--out", default="controller.json", help="output controller file (.json)")
     p.add_argument("--design", default="lpv-reduced", choices=["lti", "lpv-full", "lpv-reduced"])
     p.add_argument("--theta", default=None, help="theta.npz for the gamma check (default: "
                    "the data file named in reduction.json)")
-    p.add_argument("--config", default=None, help="TOML file with synthesis settings")
+    p.add_argument("--config", default=None,
+                   help="TOML config (vehicle, [synthesis], [design]; docs/config.md)")
 
-    p = sub.add_parser("simulate", help=HANDLERS["simulate"][2])
+    p = add("simulate")
     p.add_argument("controller", help="controller.json from `lpvlane design`")
     p.add_argument("--road", default="interchange", help="road preset (interchange, highway)")
     p.add_argument("--out", default="run.parquet", help="time series output (.parquet or .csv)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--figures", default=None, metavar="PNG",
+                   help="also plot the run into this image (as `lpvlane plot`)")
     p.add_argument("--no-speed-control", action="store_true",
                    help="hold the cruise speed instead of the roll-limited speed profile")
     p.add_argument("--allow-vehicle-mismatch", action="store_true",
                    help="run a controller designed for other vehicle numbers (robustness tests)")
-    p.add_argument("--config", default=None, help="TOML file with simulation settings")
+    p.add_argument("--config", default=None,
+                   help="TOML config (vehicle, cruise_speed_kph, [loop]; docs/config.md)")
 
-    p = sub.add_parser("reproduce", help=HANDLERS["reproduce"][2])
+    p = add("reproduce")
     p.add_argument("--out", default="out/reproduce", help="output folder")
     p.add_argument("--quick", action="store_true", help="shorter data collection (tests)")
-    p.add_argument("--config", default=None, help="TOML file overriding the default settings")
+    p.add_argument("--config", default=None,
+                   help="TOML config overriding the defaults (docs/config.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
 
-    p = sub.add_parser("campaign", help=HANDLERS["campaign"][2])
+    p = add("campaign")
     p.add_argument("reproduce_dir", help="output folder of `lpvlane reproduce`")
     p.add_argument("--out", default=None, help="campaign.json (default: in reproduce_dir)")
-    p.add_argument("--config", default=None, help="TOML file with the reproduce settings")
+    p.add_argument("--config", default=None, help="TOML config (docs/config.md)")
 
-    p = sub.add_parser("validate-plant", help=HANDLERS["validate-plant"][2])
+    p = add("validate-plant")
     p.add_argument("--json", default=None, help="write the result table as JSON here")
     p.add_argument("--quick", action="store_true", help="shortened manoeuvres (tests)")
+
+    p = add("plot")
+    p.add_argument("runs", nargs="+", metavar="RUN",
+                   help="run files (.parquet or .csv from simulate, or runs/*.parquet)")
+    p.add_argument("--out", default="runs.png", help="output image (.png, .svg or .pdf)")
+    p.add_argument("--x", default="s", choices=["s", "t"],
+                   help="abscissa: arc length s [m] or time t [s]")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+
+    p = add("config")
+    p.add_argument("--config", default=None, help="TOML file to check (default: the defaults)")
+    p.add_argument("--markdown", action="store_true",
+                   help="print the key-by-key reference (docs/config.md) instead")
     return parser
 
 
@@ -108,19 +150,135 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     st = load_settings(args.config)
     if args.quick:
         st = quick(st)
-    prog = Progress(not args.no_progress)
-    results = reproduce(st, args.out, prog)
-    with prog.stage("report"):
-        page = build_report(args.out)
+    prog = _HeartbeatProgress(not args.no_progress)
+    try:
+        results = reproduce(st, args.out, prog)
+        with prog.stage("report"):
+            page = build_report(args.out)
+    finally:
+        prog.close()
     comp = results["comparison"]
     print(f"results: {Path(args.out) / 'results.json'}; report: {page}")
+    if args.quick:
+        print("note: --quick run (2 short highway roads): not the paper's experiment")
     if "ey_rms_reduction_pct" in comp:
         print(f"LPV-reduced vs LTI: RMS e_y reduction {comp['ey_rms_reduction_pct']:.1f} %, "
               f"max |e_y| reduction {comp['ey_max_reduction_pct']:.1f} % (paper: about 30 %)")
+    from lpvlane.experiments.plot import polytope_warning
+
+    for name, m in results.get("runs", {}).items():
+        warn = polytope_warning(name, m)
+        if warn:
+            print(f"warning: {warn}", file=sys.stderr)
     return 0
 
 
+class _Heartbeat:
+    """Prints ``still working`` on stderr after every ``period_s`` of silence (daemon thread)."""
+
+    def __init__(self, label: str, period_s: float = 15.0, enabled: bool = True,
+                 stream=None) -> None:
+        import threading
+        import time
+
+        self.label = label
+        self.period_s = period_s
+        self.stream = stream or sys.stderr
+        self._time = time
+        self.t0 = self._last = time.perf_counter()
+        self._stop = threading.Event()
+        self._thread = None
+        if enabled:
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
+
+    def touch(self, label: str | None = None) -> None:
+        """Something was printed: restart the silence clock (and name the current step)."""
+        self._last = self._time.perf_counter()
+        if label:
+            self.label = label
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0):
+            now = self._time.perf_counter()
+            if now - self._last >= self.period_s:
+                print(f"[{now - self.t0:7.1f} s] still working: {self.label}", file=self.stream,
+                      flush=True)
+                self._last = now
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+
+def _HeartbeatProgress(enabled: bool):
+    """A :class:`lpvlane.experiments.common.Progress` that is never silent for a minute."""
+    from lpvlane.experiments.common import Progress
+
+    class HeartbeatProgress(Progress):
+        def __init__(self) -> None:
+            super().__init__(enabled)
+            self.heartbeat = _Heartbeat("reproduce", enabled=enabled, stream=self.stream)
+
+        def say(self, text: str) -> None:
+            self.heartbeat.touch(text.removesuffix(" ...") if text.endswith("...") else None)
+            super().say(text)
+
+        def close(self) -> None:
+            self.heartbeat.close()
+
+    return HeartbeatProgress()
+
+
+def _check_extras(command: str) -> None:
+    """One line naming the extra when a command's optional dependency is missing."""
+    from importlib.util import find_spec
+
+    from lpvlane.errors import ConfigError
+
+    if command in EXTRAS:
+        module, extra = EXTRAS[command]
+        if find_spec(module) is None:
+            raise ConfigError(f"{command} needs the optional package {module!r}: "
+                              f"pip install 'lpvlane[{extra}]'")
+
+
+def _check_overwrite(args: argparse.Namespace) -> None:
+    """``simulate`` and ``plot`` never replace an existing output silently (--force does)."""
+    from pathlib import Path
+
+    from lpvlane.errors import ConfigError
+
+    out = getattr(args, "out", None)
+    if args.command in ("simulate", "plot") and out and not getattr(args, "force", False):
+        if Path(out).exists():
+            raise ConfigError(f"--out {out} exists; use --force to overwrite it or choose "
+                              f"another name")
+
+
+def _check_input_type(args: argparse.Namespace) -> None:
+    """A wrong file type names what the file is, not a loader's internals."""
+    from pathlib import Path
+
+    from lpvlane.errors import ConfigError
+
+    if args.command != "reduce":
+        return
+    p = Path(args.theta)
+    if not p.is_file():
+        raise ConfigError(f"theta file not found: {p}" if not p.exists()
+                          else f"{p} is a directory, not a theta.npz file")
+    with p.open("rb") as fh:
+        head = fh.read(8)
+    if not head.startswith(b"PK"):
+        kind = ("JSON/text" if head[:1] in (b"{", b"[") or head.isascii() else "binary data")
+        raise ConfigError(f"{p} is not a NumPy .npz archive (it looks like {kind}); "
+                          f"reduce needs the theta.npz written by `lpvlane collect`")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lpvlane`` command; returns the exit code (2: bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.version:
@@ -132,13 +290,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     module, func, _ = HANDLERS[args.command]
-    handler = getattr(importlib.import_module(module), func)
+    beat = None
     try:
+        _check_extras(args.command)
+        _check_overwrite(args)
+        _check_input_type(args)
+        if getattr(args, "config", None) is not None:
+            # One schema for every command: a bad file fails here, before any work.
+            from lpvlane.experiments.config import load_settings
+
+            load_settings(args.config)
+        handler = getattr(importlib.import_module(module), func)
+        if args.command in LONG_COMMANDS and args.command != "reproduce":
+            beat = _Heartbeat(args.command, enabled=not getattr(args, "no_progress", False))
         return int(handler(args) or 0)
     except LpvlaneError as exc:
         # Our own errors carry a diagnosis; show it without a traceback.
         print(f"lpvlane {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        if beat is not None:
+            beat.close()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -56,7 +56,7 @@ def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for variant in variants:
-            settings = SynthesisSettings.from_dict({**st.synthesis, **variant})
+            settings = st.synthesis.replace(**variant)
             row: dict = {"variant": {k: (list(v) if isinstance(v, tuple) else v)
                                      for k, v in variant.items()} or "defaults"}
             for name, kind in (("lti", "lti"), ("lpv_reduced", "lpv-reduced")):

@@ -1,21 +1,55 @@
-"""Settings of the full experiment and TOML overrides for them (one validated path)."""
+"""The one configuration schema of every ``lpvlane`` command, with strict TOML loading.
+
+Every command that takes ``--config FILE`` (``design``, ``simulate``, ``reproduce``,
+``campaign``) reads the same file into the same :class:`ExperimentSettings`; each command uses
+the tables it needs and the others are still validated, so one file describes one experiment.
+The schema is derived from the settings dataclasses themselves (field names, type hints,
+defaults and the numpydoc ``Attributes`` of their docstrings): a field added to
+:class:`~lpvlane.sim.closed_loop.ClosedLoopSettings`, :class:`~lpvlane.synthesis.SynthesisSettings`
+or any nested settings class is configurable, type-checked and documented
+(``lpvlane config --markdown``, docs/config.md) without touching this module.
+
+Rules (all failures are one-line :class:`~lpvlane.errors.ConfigError` messages naming the file,
+the dotted key, the value and what is allowed):
+
+* tables map to nested dataclasses; an unknown key is rejected by name;
+* types are strict: ``bool`` accepts only ``true``/``false`` (never ``"false"``), ``int`` only
+  integers (``seed = 1.5`` fails), ``float`` integers or floats, ``str`` only strings, tuples
+  arrays of the right length, a nested settings class only a table (``camera = 5`` fails);
+* an optional field (``float | None``) is set to None with the string ``"none"``;
+* keys that a command sets itself are rejected instead of being silently overridden
+  (:data:`DERIVED_KEYS`, e.g. the camera look-ahead comes from the vehicle).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import types
+import typing
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-from lpvlane.errors import ConfigError
+from lpvlane.errors import ConfigError, LpvlaneError
 from lpvlane.experiments.collect import QUICK_COLLECT, CollectSettings
 from lpvlane.sim.closed_loop import ClosedLoopSettings
+from lpvlane.synthesis.settings import SynthesisSettings
 from lpvlane.validation import check_choice, check_int, check_range, read_toml
 
 
 @dataclass(frozen=True)
 class ReduceSettings:
-    """PCA and polytope choices (see :mod:`lpvlane.lpv`)."""
+    """PCA and polytope choices (see :mod:`lpvlane.lpv`).
+
+    Attributes
+    ----------
+    m : reduced dimension of the scheduling vector, [1, 5]. Default 3 (the paper's choice).
+    polytope : ``"tight-simplex"`` (default; contains every sample), ``"corner-simplex"``
+        (the paper's simplices of box corners) or ``"box"``.
+    normalization : ``"minmax"`` (default) or ``"zscore"`` normalisation before the PCA.
+    """
 
     m: int = 3
     polytope: str = "tight-simplex"
@@ -30,73 +64,220 @@ class ReduceSettings:
 
 
 @dataclass(frozen=True)
-class ReproduceSettings:
-    """Everything ``lpvlane reproduce`` uses; every field has a documented default.
+class DesignSettings:
+    """Options of ``lpvlane design`` beyond the synthesis settings.
 
     Attributes
     ----------
-    vehicle : vehicle preset name or TOML path.
-    collect : data collection on the highway family.
-    reduce : PCA dimension and polytope type.
-    loop : closed-loop settings shared by every interchange run (identical for all designs).
+    kappa_max_1pm : largest road curvature of the certified invariant set [1/m], [0, 0.2].
+        Default 1/80 (the interchange's 80 m radius).
+    """
+
+    kappa_max_1pm: float = 1.0 / 80.0
+
+    def __post_init__(self) -> None:
+        check_range("kappa_max_1pm", self.kappa_max_1pm, 0.0, 0.2, context="DesignSettings")
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """Everything a command can be configured with; every field has a documented default.
+
+    Attributes
+    ----------
+    vehicle : vehicle preset name (``bmw_320i``) or path of a vehicle TOML file.
+    collect : data collection on the highway family (``lpvlane collect``, ``reproduce``).
+    reduce : PCA dimension and polytope type (``reproduce``).
+    design : options of the design stage besides the synthesis settings.
+    synthesis : LMI synthesis settings, identical for every design (``design``, ``reproduce``,
+        ``campaign``).
+    loop : closed-loop settings shared by every run (identical for all designs).
     workers : parallel processes for the collection and the lpv-full design, [1, 16].
     cruise_speed_kph : cruise speed on the straights, and the constant speed of the run
-        without speed control [km/h].
-    road : road preset of the test ("interchange").
-    synthesis : keyword overrides of :class:`lpvlane.synthesis.SynthesisSettings`.
+        without speed control [km/h], [10, 200].
+    road : road preset of the test run (``interchange``).
     """
 
     vehicle: str = "bmw_320i"
     collect: CollectSettings = field(default_factory=CollectSettings)
     reduce: ReduceSettings = field(default_factory=ReduceSettings)
+    design: DesignSettings = field(default_factory=DesignSettings)
+    synthesis: SynthesisSettings = field(default_factory=SynthesisSettings)
     loop: ClosedLoopSettings = field(default_factory=ClosedLoopSettings)
     workers: int = 2
     cruise_speed_kph: float = 80.0
     road: str = "interchange"
-    synthesis: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        check_int("workers", self.workers, 1, 16, context="ReproduceSettings")
+        check_int("workers", self.workers, 1, 16, context="ExperimentSettings")
         check_range("cruise_speed_kph", self.cruise_speed_kph, 10.0, 200.0,
-                    context="ReproduceSettings")
-        self.synthesis_settings()  # unknown keys or bad values fail here, not mid-run
+                    context="ExperimentSettings")
 
-    def synthesis_settings(self):
-        """The validated :class:`lpvlane.synthesis.SynthesisSettings` of this experiment."""
-        from lpvlane.synthesis import SynthesisSettings
-
-        return SynthesisSettings.from_dict(self.synthesis, context="[synthesis]")
+    def synthesis_settings(self) -> SynthesisSettings:
+        """The validated :class:`~lpvlane.synthesis.SynthesisSettings` of this experiment."""
+        return self.synthesis
 
 
-def quick(settings: ReproduceSettings) -> ReproduceSettings:
+#: The historical name of the schema (``lpvlane reproduce`` was its first user).
+ReproduceSettings = ExperimentSettings
+
+#: Keys a command sets itself: rejected in a config file instead of being silently overridden.
+DERIVED_KEYS: dict[str, str] = {
+    "loop.camera.lookahead_m": "the camera look-ahead is the vehicle's lookahead_m (the "
+                               "controller was designed for it); set it in the vehicle file",
+    "loop.speed_plan.cruise_speed_mps": "set the top-level cruise_speed_kph instead",
+    "loop.speed_control": "every command chooses it per run (simulate --no-speed-control; "
+                          "reproduce runs both)",
+    "loop.plant.log": "the closed loop logs its own rows",
+}
+
+#: Unit of a field from its SI suffix (docs/config.md).
+UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
+    ("_kph", "km/h"), ("_mps2", "m/s^2"), ("_mps", "m/s"), ("_radps", "rad/s"),
+    ("_rad", "rad"), ("_hz", "Hz"), ("_1ps", "1/s"), ("_1pm", "1/m"), ("_kgm2", "kg m^2"),
+    ("_kgpm3", "kg/m^3"), ("_kg", "kg"), ("_nprad", "N/rad"), ("_n", "N"), ("_m", "m"),
+    ("_s", "s"), ("_rel", "-"), ("_pct", "%"),
+)
+
+
+def quick(settings: ExperimentSettings) -> ExperimentSettings:
     """The ``--quick`` variant: shorter data collection, everything else unchanged."""
     return dataclasses.replace(settings, collect=QUICK_COLLECT)
 
 
-def _override(obj: Any, data: dict, path: str) -> Any:
-    """Recursively apply a mapping to a (frozen) dataclass, validating through __post_init__."""
-    if not dataclasses.is_dataclass(obj):
-        raise ConfigError(f"{path}: cannot set keys on {type(obj).__name__}")
-    names = {f.name: f for f in dataclasses.fields(obj)}
+# --------------------------------------------------------------------------- type checking
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _configurable(f: dataclasses.Field) -> bool:
+    """A field a config file may set (``metadata={"config": False}`` or ``notes`` opt out)."""
+    return f.metadata.get("config") is not False and f.name != "notes"
+
+
+def _type_name(tp: Any) -> str:
+    """Readable name of a type hint (``float or none``, ``array of 4 numbers``...)."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)]
+        return " or ".join(_type_name(a) for a in inner) + (' or "none"' if len(inner) < len(args)
+                                                            else "")
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"array of {_type_name(args[0])}s"
+        return f"array of {len(args)} {_type_name(args[0])}s"
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if dataclasses.is_dataclass(tp):
+        return "table"
+    if tp is float:
+        return "number"
+    if tp is int:
+        return "integer"
+    if tp is bool:
+        return "boolean (true/false)"
+    if tp is str:
+        return "string"
+    if tp is dict or origin is dict:
+        return "table"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp: Any, val: Any) -> tuple[bool, Any]:
+    """(ok, converted value) of a TOML value for the type hint ``tp`` (strict)."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if type(None) in args and isinstance(val, str) and val.lower() == "none":
+            return True, None
+        for a in args:
+            if a is type(None):
+                continue
+            ok, out = _convert(a, val)
+            if ok:
+                return True, out
+        return False, None
+    if origin is tuple:
+        if not isinstance(val, (list, tuple)):
+            return False, None
+        if len(args) == 2 and args[1] is Ellipsis:
+            items = [args[0]] * len(val)
+        elif len(args) == len(val):
+            items = list(args)
+        else:
+            return False, None
+        out = []
+        for a, v in zip(items, val):
+            ok, c = _convert(a, v)
+            if not ok:
+                return False, None
+            out.append(c)
+        return True, tuple(out)
+    if origin is typing.Literal:
+        return (val in args), val
+    if tp is bool:
+        return isinstance(val, bool), val
+    if tp is int:
+        return isinstance(val, int) and not isinstance(val, bool), val
+    if tp is float:
+        ok = isinstance(val, (int, float)) and not isinstance(val, bool)
+        return ok, float(val) if ok else None
+    if tp is str:
+        return isinstance(val, str), val
+    if tp is dict or origin is dict:
+        return isinstance(val, dict), val
+    if tp is Any:
+        return True, val
+    # An annotation this loader does not know: let the dataclass validate it.
+    return True, val
+
+
+def _override(obj: Any, data: Any, path: str, file: str) -> Any:
+    """Apply a TOML table to a (frozen) settings dataclass, strictly; returns a new object."""
+    where = f"[{path}]" if path else "top level"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{file}: {where} must be a table, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    hints = _hints(type(obj))
     changes = {}
     for key, val in data.items():
-        if key not in names:
-            raise ConfigError(f"{path}: unknown key {key!r}; known keys: {sorted(names)}")
+        dotted = f"{path}.{key}" if path else key
+        if key not in fields or not _configurable(fields[key]):
+            known = sorted(k for k, f in fields.items() if _configurable(f))
+            raise ConfigError(f"{file}: unknown key {key!r} in {where}; known keys: "
+                              f"{', '.join(known)}")
+        if dotted in DERIVED_KEYS:
+            raise ConfigError(f"{file}: {dotted} cannot be set in a config file: "
+                              f"{DERIVED_KEYS[dotted]}")
         cur = getattr(obj, key)
-        if dataclasses.is_dataclass(cur) and isinstance(val, dict):
-            changes[key] = _override(cur, val, f"{path}.{key}")
-        elif isinstance(cur, tuple) and isinstance(val, list):
-            changes[key] = tuple(val)
-        else:
-            changes[key] = val
-    return dataclasses.replace(obj, **changes)
+        tp = hints.get(key, Any)
+        if dataclasses.is_dataclass(tp) or (dataclasses.is_dataclass(cur) and not
+                                            typing.get_args(tp)):
+            if not isinstance(val, dict):
+                raise ConfigError(f"{file}: {dotted} = {val!r} is invalid; allowed: a table "
+                                  f"[{dotted}] of {type(cur).__name__} keys")
+            changes[key] = _override(cur, val, dotted, file)
+            continue
+        ok, conv = _convert(tp, val)
+        if not ok:
+            raise ConfigError(f"{file}: {dotted} = {val!r} is invalid; allowed: {_type_name(tp)}")
+        changes[key] = conv
+    try:
+        return dataclasses.replace(obj, **changes)
+    except LpvlaneError as exc:
+        raise ConfigError(f"{file}: {where}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # a dataclass check that is not ours yet
+        raise ConfigError(f"{file}: {where}: {type(exc).__name__}: {exc}") from None
 
 
-def load_settings(path: str | None = None) -> ReproduceSettings:
-    """Default settings, overridden by the TOML file at ``path`` (sections = nested fields).
+def load_settings(path: str | Path | None = None) -> ExperimentSettings:
+    """Default settings, overridden by the TOML file at ``path`` (tables = nested settings).
 
     Example::
 
+        vehicle = "bmw_320i"
         cruise_speed_kph = 90
         [collect]
         n_roads = 10
@@ -104,17 +285,31 @@ def load_settings(path: str | None = None) -> ReproduceSettings:
         noise_std_m = 0.02
         [synthesis]
         alpha = 1.5
+        gain_bound_rad = "none"
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the key, the value and what is allowed.
     """
-    base = ReproduceSettings()
+    base = ExperimentSettings()
     if path is None:
         return base
-    return _override(base, read_toml(path), path)
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"configuration file {p} is a directory, not a TOML file")
+    try:
+        data = read_toml(p)
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a TOML text file (not UTF-8)") from None
+    return _override(base, data, "", str(p))
 
 
 def settings_dict(obj: Any) -> Any:
     """JSON-friendly view of a settings dataclass (for logs and results.json)."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: settings_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: settings_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if _configurable(f)}
     if isinstance(obj, (list, tuple)):
         return [settings_dict(v) for v in obj]
     if isinstance(obj, dict):
@@ -122,3 +317,140 @@ def settings_dict(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
     return obj
+
+
+# --------------------------------------------------------------------------- documentation
+
+_TYPE_WORD = re.compile(r"^(float|int|str|bool|tuple|dict|list|path)\b")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Field descriptions from the numpydoc ``Attributes`` section of a dataclass docstring.
+
+    Both styles are understood: ``name : description`` and ``name : type`` followed by an
+    indented description; ``a, b : ...`` documents both fields.
+    """
+    doc = (cls.__doc__ or "").expandtabs()
+    lines = doc.splitlines()
+    out: dict[str, str] = {}
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes") + 2
+    except StopIteration:
+        return out
+    base = None
+    names: list[str] = []
+    parts: list[str] = []
+
+    def flush() -> None:
+        text = " ".join(p for p in parts if p).strip()
+        for n in names:
+            out[n] = text
+
+    for ln in lines[start:]:
+        if not ln.strip():
+            continue
+        indent = len(ln) - len(ln.lstrip())
+        if base is None:
+            base = indent
+        if indent < base or (indent == base and " : " not in ln):
+            break  # end of the docstring or the next section
+        if indent == base:
+            flush()
+            head, _, rest = ln.strip().partition(" : ")
+            names = [n.strip() for n in head.split(",")]
+            parts = [] if _TYPE_WORD.match(rest.strip()) else [rest.strip()]
+        else:
+            parts.append(ln.strip())
+    flush()
+    return out
+
+
+def unit_of(name: str) -> str:
+    """Unit from the SI suffix of a field name ("" when there is none)."""
+    for suffix, unit in UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+def _default_text(val: Any, exact: bool = False) -> str:
+    """TOML literal of a value (``exact``: floats round-trip; else 6 significant digits)."""
+    if isinstance(val, float):
+        return repr(val) if exact else f"{val:.6g}"
+    if isinstance(val, tuple):
+        return "[" + ", ".join(_default_text(v, exact) for v in val) + "]"
+    if val is None:
+        return '"none"'
+    if isinstance(val, str):
+        return f'"{val}"'
+    if isinstance(val, bool):
+        return "true" if val else "false"
+    return str(val)
+
+
+def schema_rows(obj: Any = None, path: str = "") -> list[tuple[str, str, str, str, str, str]]:
+    """(table, key, type, default, unit, description) of every configurable key."""
+    obj = ExperimentSettings() if obj is None else obj
+    docs = field_docs(type(obj))
+    hints = _hints(type(obj))
+    rows, nested = [], []
+    for f in dataclasses.fields(obj):
+        if not _configurable(f):
+            continue
+        dotted = f"{path}.{f.name}" if path else f.name
+        val = getattr(obj, f.name)
+        if dataclasses.is_dataclass(val):
+            nested.append((val, dotted))
+            continue
+        desc = docs.get(f.name, "")
+        if dotted in DERIVED_KEYS:
+            desc = f"not settable here: {DERIVED_KEYS[dotted]}. " + desc
+        rows.append((path, f.name, _type_name(hints.get(f.name, Any)), _default_text(val),
+                     unit_of(f.name), desc))
+    for val, dotted in nested:
+        rows.extend(schema_rows(val, dotted))
+    return rows
+
+
+def schema_markdown() -> str:
+    """The key-by-key reference of docs/config.md (generated from the dataclasses)."""
+    out = []
+    table = None
+    for tbl, key, tp, default, unit, desc in schema_rows():
+        if tbl != table:
+            table = tbl
+            out += ["", f"### `[{tbl}]`" if tbl else "### top level", "",
+                    "| key | type | default | unit | meaning |", "|---|---|---|---|---|"]
+        desc = desc.replace("|", "\\|")
+        out.append(f"| `{key}` | {tp} | `{default}` | {unit or '-'} | {desc} |")
+    return "\n".join(out).lstrip() + "\n"
+
+
+def settings_toml(obj: Any = None, path: str = "") -> str:
+    """A TOML file with every key at its current value (``lpvlane config``)."""
+    obj = ExperimentSettings() if obj is None else obj
+    lines, nested = [], []
+    for f in dataclasses.fields(obj):
+        if not _configurable(f):
+            continue
+        dotted = f"{path}.{f.name}" if path else f.name
+        val = getattr(obj, f.name)
+        if dataclasses.is_dataclass(val):
+            nested.append((val, dotted))
+        elif dotted not in DERIVED_KEYS:
+            lines.append(f"{f.name} = {_default_text(val, exact=True)}")
+    text = (f"[{path}]\n" if path and lines else "") + "\n".join(lines) + ("\n" if lines else "")
+    for val, dotted in nested:
+        sub = settings_toml(val, dotted)
+        text += ("\n" if text and sub else "") + sub
+    return text
+
+
+def cli_config(args: Any) -> int:
+    """Handler of ``lpvlane config``: validate a file and print the effective settings."""
+    if getattr(args, "markdown", False):
+        print(schema_markdown(), end="")
+        return 0
+    st = load_settings(getattr(args, "config", None))
+    print(settings_toml(st), end="")
+    return 0

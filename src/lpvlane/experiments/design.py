@@ -6,51 +6,95 @@ command-line handler (parser in :mod:`lpvlane.cli`).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from lpvlane.errors import ConfigError, InfeasibleError
+from lpvlane.experiments.common import plant_differences, plant_record
+from lpvlane.lpv.io import read_reduction_dict, read_theta_npz, resolve_data_file
+from lpvlane.outdir import check_output_file
 from lpvlane.synthesis import Design, SynthesisSettings, controller_dict, write_controller_json
 from lpvlane.synthesis import design as _design
 from lpvlane.synthesis.design import DEFAULT_KAPPA_MAX
-from lpvlane.validation import read_toml
-from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
+from lpvlane.validation import check_range, from_mapping, read_toml
+from lpvlane.vehicle import VehicleParams, lane_keeping_lpv, load_vehicle
+from lpvlane.vehicle.tyre import load_tyre
 
-
-def _read_reduction(path: str | Path) -> dict:
-    p = Path(path)
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"cannot read reduction file {p}: {exc}") from None
-    if not str(data.get("schema", "")).startswith("lpvlane.reduction/"):
-        raise ConfigError(f"{p}: schema {data.get('schema')!r} is not lpvlane.reduction/*")
-    return data
-
-
-def _read_theta(path: str | Path) -> np.ndarray:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return np.asarray(z["theta"], float)
-    except (OSError, KeyError, ValueError) as exc:
-        raise ConfigError(f"cannot read theta from {path}: {exc}") from None
+#: Keys of the ``[design]`` table of a design configuration.
+DESIGN_KEYS = ("vehicle", "kappa_max_1pm")
 
 
 def settings_from_toml(path: str | Path | None) -> tuple[SynthesisSettings, dict[str, Any]]:
-    """``[synthesis]`` table -> SynthesisSettings; ``[design]`` table (vehicle, kappa_max)."""
+    """``[synthesis]`` table -> SynthesisSettings; ``[design]`` table (vehicle, kappa_max_1pm).
+
+    A top-level ``vehicle =`` is taken as the design vehicle too (one key, one meaning);
+    unknown keys of ``[design]`` are rejected by name.
+    """
     if path is None:
         return SynthesisSettings(), {}
     data = read_toml(path)
     syn = data.get("synthesis", {})
-    return SynthesisSettings.from_dict(syn, context=f"{path} [synthesis]"), data.get("design", {})
+    extra = data.get("design", {})
+    if not isinstance(syn, dict) or not isinstance(extra, dict):
+        raise ConfigError(f"{path}: [synthesis] and [design] must be tables")
+    unknown = sorted(set(extra) - set(DESIGN_KEYS))
+    if unknown:
+        raise ConfigError(f"{path} [design]: unknown key(s) {unknown}; known keys: "
+                          f"{list(DESIGN_KEYS)}")
+    extra = dict(extra)
+    if "vehicle" in data:
+        if "vehicle" in extra and extra["vehicle"] != data["vehicle"]:
+            raise ConfigError(f"{path}: vehicle = {data['vehicle']!r} and [design] vehicle = "
+                              f"{extra['vehicle']!r} disagree; give one")
+        extra["vehicle"] = data["vehicle"]
+    if "vehicle" in extra and not isinstance(extra["vehicle"], str):
+        raise ConfigError(f"{path}: vehicle = {extra['vehicle']!r}; allowed: a preset name or "
+                          "a path to a vehicle TOML file")
+    if "kappa_max_1pm" in extra:
+        check_range("kappa_max_1pm", extra["kappa_max_1pm"], 0.0, 1.0, low_open=True,
+                    context=f"{path} [design]")
+    return SynthesisSettings.from_dict(syn, context=f"{path} [synthesis]"), extra
+
+
+def design_vehicle(red: dict, vehicle: str | None = None, context: str = "reduction"
+                   ) -> tuple[VehicleParams, dict]:
+    """The vehicle to design for, and its :func:`plant_record`, from the reduction's data.
+
+    Without ``vehicle`` the data's own vehicle is used (``data_meta.plant``, all parameters as
+    collected). With ``vehicle`` (a preset name or TOML path) it must be the plant the data
+    were collected with (same parameter hash), otherwise ConfigError names the differences.
+    """
+    meta = red.get("data_meta") if isinstance(red.get("data_meta"), dict) else {}
+    plant = meta.get("plant") if isinstance(meta.get("plant"), dict) else None
+    if vehicle is None and plant is None and isinstance(meta.get("vehicle"), str):
+        vehicle = meta["vehicle"]  # data written before parameter hashes were recorded
+    if vehicle is None and plant is not None:
+        try:
+            veh = from_mapping(VehicleParams, {**plant["params"]["vehicle"],
+                                               "name": plant.get("vehicle_name", "data"),
+                                               "tyre": plant.get("tyre_name", "")},
+                               context=f"{context}: data_meta.plant.params.vehicle")
+        except (KeyError, TypeError) as exc:
+            raise ConfigError(f"{context}: data_meta.plant is incomplete ({exc}); allowed: the "
+                              "record written by `lpvlane collect`") from None
+        return veh, plant
+    veh = load_vehicle(vehicle if vehicle is not None else "bmw_320i")
+    rec = plant_record(veh, load_tyre(veh.tyre))
+    if plant is not None and plant.get("sha256") != rec["sha256"]:
+        raise ConfigError(
+            f"{context}: the data were collected with vehicle {plant.get('vehicle_name')!r} / "
+            f"tyre {plant.get('tyre_name')!r}, the design asks for {vehicle!r}, which differs "
+            f"({plant_differences(plant.get('params', {}), rec['params'])}); leave the vehicle "
+            "unset to design for the data's vehicle, or collect data with this one")
+    if plant is None and isinstance(meta.get("vehicle"), str) and meta["vehicle"] != veh.name:
+        raise ConfigError(f"{context}: the data were collected with vehicle "
+                          f"{meta['vehicle']!r}, the design asks for {veh.name!r}")
+    return veh, rec
 
 
 def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
                theta_npz: str | Path | None = None, settings: SynthesisSettings | None = None,
-               out: str | Path | None = None, vehicle: str = "bmw_320i",
+               out: str | Path | None = None, vehicle: str | None = None,
                kappa_max: float | None = DEFAULT_KAPPA_MAX) -> Design:
     """Design one controller and (optionally) write controller.json.
 
@@ -61,36 +105,53 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     design : str
         ``"lti"``, ``"lpv-full"`` or ``"lpv-reduced"``.
     theta_npz : path, optional
-        Data for the gamma check; default ``reduction["data_file"]`` (relative paths are taken
-        relative to the reduction file). Without data, gamma_required is not computed.
+        Data for the gamma check; default the ``data_file`` named in reduction.json, taken
+        relative to the reduction file's folder and checked against its ``data_sha256``.
+        Without data, gamma_required is not computed.
     settings : SynthesisSettings, optional
         Identical for every design kind (default settings if None).
     out : path, optional
-        Where to write controller.json.
+        Where to write controller.json (checked for writability before the synthesis).
+    vehicle : str, optional
+        Preset name or TOML path; default the vehicle the data were collected with. A vehicle
+        that differs from the data's is an error (:func:`design_vehicle`).
+    kappa_max : float, optional
+        Curvature bound of the invariant set [1/m].
 
     Raises
     ------
     InfeasibleError
         With ``diagnosis`` (vertices failing alone, alpha_max, suggestions).
+    ConfigError
+        Unreadable inputs, a data file that changed, a vehicle mismatch.
     """
+    if out is not None:
+        check_output_file(out, (".json",))
     if isinstance(reduction_json, dict):
-        red, base = reduction_json, Path(".")
+        red, ctx = reduction_json, "reduction"
+        src = red.get("data_file")
+        data_path = Path(src) if src and Path(src).is_absolute() else None
     else:
-        red, base = _read_reduction(reduction_json), Path(reduction_json).parent
+        red, ctx = read_reduction_dict(reduction_json), str(reduction_json)
+        data_path = None if theta_npz is not None else resolve_data_file(reduction_json, red)
+    if theta_npz is not None:
+        data_path = Path(theta_npz)
     theta = None
-    src = theta_npz or red.get("data_file")
-    if src:
-        p = Path(src)
-        if not p.is_absolute() and not p.exists():
-            p = base / p
-        theta = _read_theta(p)
-    veh = load_vehicle(red.get("vehicle", vehicle) if isinstance(red.get("vehicle"), str)
-                       else vehicle)
+    if data_path is not None:
+        theta = read_theta_npz(data_path, n_theta=int(red["l"]))[0]
+    veh, plant = design_vehicle(red, vehicle, ctx)
     lpv = lane_keeping_lpv(veh)
     d = _design(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max)
     if out is not None:
-        write_controller_json(controller_dict(d, veh, red), out)
+        write_controller_json(design_record(d, veh, red, plant), out)
     return d
+
+
+def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict) -> dict:
+    """controller.json content: :func:`controller_dict` plus the plant parameter record."""
+    data = controller_dict(d, veh, red)
+    data["plant"] = plant
+    return data
 
 
 def format_table(d: Design) -> str:
@@ -125,10 +186,11 @@ def format_table(d: Design) -> str:
 
 def cli_design(args: Any) -> int:
     """Handler of ``lpvlane design``; returns 0 on success, 3 if the LMIs are infeasible."""
+    check_output_file(args.out, (".json",))
     settings, extra = settings_from_toml(getattr(args, "config", None))
     try:
         d = run_design(args.reduction, args.design, getattr(args, "theta", None), settings,
-                       args.out, vehicle=extra.get("vehicle", "bmw_320i"),
+                       args.out, vehicle=extra.get("vehicle"),
                        kappa_max=extra.get("kappa_max_1pm", DEFAULT_KAPPA_MAX))
     except InfeasibleError as exc:
         print(f"lpvlane design: infeasible: {exc}")
