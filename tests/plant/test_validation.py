@@ -8,7 +8,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-pytest.importorskip("vehiclemodels")
+# No importorskip: the test extra installs the peer (lpvlane[validation]), so a missing peer
+# is a failure, never a silent skip.
+import vehiclemodels  # noqa: E402,F401
 
 from lpvlane.plant import VehiclePlant  # noqa: E402
 from lpvlane.plant import commonroad_peer as cp  # noqa: E402
