@@ -52,3 +52,10 @@ class InfeasibleError(LpvlaneError, RuntimeError):
 
 class CertificateError(LpvlaneError, RuntimeError):
     """A controller failed the independent numpy re-verification of its LMI certificate."""
+
+
+class OutputError(LpvlaneError, OSError):
+    """An output path cannot be written (read-only, wrong kind, locked by another run)."""
+
+    def __str__(self) -> str:  # OSError would format (errno, strerror) pairs; keep one line
+        return str(self.args[0]) if self.args else ""

@@ -18,7 +18,8 @@ import numpy as np
 from lpvlane.conventions import THETA_NAMES
 from lpvlane.control.lateral import fixed_gain_controller, lqr_gain
 from lpvlane.atomic import atomic_savez
-from lpvlane.experiments.common import Progress, versions
+from lpvlane.outdir import check_output_file
+from lpvlane.experiments.common import Progress, plant_record, versions
 from lpvlane.road.presets import highway
 from lpvlane.sim.closed_loop import ClosedLoopSettings, simulate
 from lpvlane.validation import check_int, check_range
@@ -140,10 +141,10 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
     check_int("workers", workers, 1, 64, context="collect")
     jobs = range(st.n_roads)
     if workers > 1 and st.n_roads > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from lpvlane.procs import worker_pool
 
-        with ProcessPoolExecutor(min(workers, st.n_roads), mp.get_context("spawn")) as pool:
+        # Workers die with this process and only return arrays: nothing is written by them.
+        with worker_pool(min(workers, st.n_roads)) as pool:
             futures = [pool.submit(_collect_road, i, st, veh, tyr, loop) for i in jobs]
             parts = []
             for i, fut in enumerate(futures):
@@ -161,6 +162,7 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
         "theta_names": list(THETA_NAMES),
         "road_family": "highway (dry asphalt, flat)",
         "vehicle": veh.name, "tyre": tyr.name,
+        "plant": plant_record(veh, tyr),
         "rate_hz": st.rate_hz, "seed": st.seed,
         "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in st.__dict__.items()},
         "controller": "LQR at %.0f km/h, static stiffness" % st.lqr_speed_kph,
@@ -187,10 +189,13 @@ def write_theta(path, data: dict) -> None:
 
 
 def read_theta(path) -> dict:
-    """Read a theta.npz written by :func:`write_theta`."""
+    """Read a theta.npz written by :func:`write_theta` (one-line ConfigError when invalid)."""
+    from lpvlane.lpv.io import read_theta_npz
+
+    theta, t_s, meta = read_theta_npz(path, n_theta=len(THETA_NAMES))
     with np.load(path, allow_pickle=False) as z:
-        return {"theta": z["theta"], "t_s": z["t_s"], "run_id": z["run_id"],
-                "meta": json.loads(str(z["meta"]))}
+        run_id = np.asarray(z["run_id"]) if "run_id" in z.files else np.zeros(len(theta), int)
+    return {"theta": theta, "t_s": t_s, "run_id": run_id, "meta": meta}
 
 
 def cli_collect(args) -> int:
@@ -199,6 +204,7 @@ def cli_collect(args) -> int:
     if args.n_roads is not None:
         changes["n_roads"] = args.n_roads
     st = replace(st, **changes)
+    check_output_file(args.out, (".npz",))
     prog = Progress(not args.no_progress)
     veh = load_vehicle(args.vehicle)
     data = collect(st, veh, progress=prog, workers=args.workers)

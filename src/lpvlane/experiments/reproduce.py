@@ -13,16 +13,19 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from lpvlane.control.lateral import lateral_controller
-from lpvlane.errors import InfeasibleError, SimulationError
+from lpvlane.atomic import atomic_write_json, sha256_obj
+from lpvlane.errors import CertificateError, InfeasibleError, SimulationError
 from lpvlane.experiments.collect import collect, write_theta
-from lpvlane.atomic import atomic_write_json
 from lpvlane.experiments.common import Progress, versions
 from lpvlane.experiments.config import ReproduceSettings, settings_dict
+from lpvlane.outdir import MANIFEST_NAME, OutputFolder
+from lpvlane.procs import worker_pool
 from lpvlane.road.presets import get_road
 from lpvlane.sim.closed_loop import simulate
 from lpvlane.sim.metrics import run_metrics
@@ -64,16 +67,23 @@ def _synthesis_summary(design) -> dict:
 
 def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: str,
                 out: Path) -> dict:
-    """Design one controller and write it; a plain dict comes back (also across processes)."""
-    from lpvlane.experiments.design import run_design
+    """Design one controller; a plain dict comes back (also across processes).
+
+    Nothing is written here (the job may run in a worker process): the controller.json
+    content comes back as ``"controller"`` and :func:`_write_design` writes it in the parent.
+    """
+    from lpvlane.experiments.design import design_record, design_vehicle, run_design
+    from lpvlane.lpv.io import read_reduction_dict
 
     t0 = time.perf_counter()
+    red = read_reduction_dict(red_json)
+    veh, plant = design_vehicle(red, vehicle, str(red_json))
     try:
         d = run_design(red_json, DESIGNS[name], theta_npz=theta_npz, settings=settings,
-                       out=out / "controllers" / f"{name}.json", vehicle=vehicle)
-    except InfeasibleError as exc:
-        return {"ok": False, "error": str(exc), "diagnosis": exc.diagnosis,
-                "wall_s": time.perf_counter() - t0}
+                       vehicle=vehicle)
+    except (InfeasibleError, CertificateError) as exc:
+        return {"ok": False, "error": " ".join(str(exc).split()),
+                "diagnosis": getattr(exc, "diagnosis", {}), "wall_s": time.perf_counter() - t0}
     summary = _synthesis_summary(d)
     if summary.get("gamma_max") is None and d.n_vertices <= 8:
         # The largest perturbation bound these vertices can certify at the common alpha: is
@@ -82,11 +92,19 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
         from lpvlane.synthesis import gamma_max, vertex_models
         from lpvlane.vehicle.lateral import lane_keeping_lpv
 
-        a, b, e = vertex_models(lane_keeping_lpv(load_vehicle(vehicle)), d.vertices_theta)
+        a, b, e = vertex_models(lane_keeping_lpv(veh), d.vertices_theta)
         summary["gamma_max"] = gamma_max(a, b, e, settings)
-    return {"ok": True, "summary": summary,
+    return {"ok": True, "summary": summary, "controller": design_record(d, veh, red, plant),
             "invariant": d.invariant.as_dict() if d.invariant is not None else None,
             "wall_s": time.perf_counter() - t0}
+
+
+def _write_design(name: str, job: dict, out: Path) -> None:
+    """Write a designed controller (in the parent process only)."""
+    from lpvlane.synthesis import write_controller_json
+
+    if job["ok"]:
+        write_controller_json(job["controller"], out / "controllers" / f"{name}.json")
 
 
 def _record_design(name, job, synthesis, notes, prog, log) -> None:
@@ -131,19 +149,63 @@ def _run(run_name, design_name, speed_control, designs, out, veh, tyre, road, st
     log.info("run %s: %s", run_name, m)
 
 
-def reproduce(settings: ReproduceSettings, out_dir: str | Path,
-              progress: Progress | None = None) -> dict:
-    """Run the whole experiment; returns the content of ``results.json`` (also written)."""
-    from lpvlane.experiments.reduce import run_reduce
+def reproduce_inputs(settings: ReproduceSettings) -> dict[str, str]:
+    """The input hashes recorded in the run folder's manifest (``lpvlane.outdir``).
 
-    out = Path(out_dir)
+    A reader may pass them to :func:`lpvlane.outdir.require_complete` to refuse a folder made
+    with other settings.
+    """
+    from importlib.metadata import version
+
+    return {"settings": sha256_obj(settings_dict(settings)), "lpvlane": version("lpvlane")}
+
+
+def reproduce(settings: ReproduceSettings, out_dir: str | Path,
+              progress: Progress | None = None,
+              finish: Callable[[Path], object] | None = None) -> dict:
+    """Run the whole experiment into ``out_dir``; returns the content of ``results.json``.
+
+    The folder is written through :class:`lpvlane.outdir.OutputFolder`: checked for
+    writability first, locked against a second run, every artefact written into a staging
+    folder and swapped in at the end with a manifest (a killed run leaves the previous complete
+    run, or a folder marked incomplete). ``finish(staging)`` (the report) runs before the swap.
+
+    Raises
+    ------
+    InfeasibleError
+        A design has no solution with the common synthesis settings (nothing is swapped in).
+    """
+    out_final = Path(out_dir)
+    get_road(settings.road)  # a bad road name fails before the collection
+    with OutputFolder(out_final, "reproduce", inputs=reproduce_inputs(settings)) as folder:
+        results = _reproduce_into(settings, folder.staging, progress or Progress(False))
+        if finish is not None:
+            with (progress or Progress(False)).stage("report"):
+                finish(folder.staging)
+        folder.commit()
+    (progress or Progress(False)).say(f"wrote {out_final} (manifest {MANIFEST_NAME}, complete)")
+    return results
+
+
+def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress) -> dict:
     for sub in ("controllers", "runs", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    prog = progress or Progress(False)
     log = _logger(out)
+    try:
+        return _stages(settings, out, prog, log)
+    finally:
+        for h in list(log.handlers):
+            log.removeHandler(h)
+            h.close()
+
+
+def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger) -> dict:
+    from lpvlane.experiments.reduce import run_reduce
+
     t_start = time.perf_counter()
     st = settings
     syn_settings = st.synthesis_settings()
+    road = get_road(st.road)
     log.info("settings %s", settings_dict(st))
     log.info("synthesis settings %s", settings_dict(syn_settings))
     log.info("versions %s", versions())
@@ -167,29 +229,28 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
     log.info("reduce: %s", reduction)
 
     # lpv-full (32 vertices, 528 LMIs) is by far the slowest stage; with workers > 1 it runs in
-    # a second process while the main one designs lti / lpv-reduced and simulates them.
+    # a second process (which dies with this one and writes nothing) while the main one
+    # designs lti / lpv-reduced and simulates them.
     syn_args = (red_json, theta_path, syn_settings, st.vehicle)
     pool = None
     pending = {}
     if st.workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(1, mp.get_context("spawn"))
+        pool = worker_pool(1)
         pending["lpv_full"] = pool.submit(_design_job, "lpv_full", *syn_args, out)
     designs: dict[str, dict] = {}
     synthesis: dict[str, dict] = {}
     notes: list[str] = []
     results_runs: dict[str, dict] = {}
     sims = {}
-    road = get_road(st.road)
     t_design = t_sim = 0.0
+    finished = False
     try:
         for name in DESIGNS:
             if name in pending:
                 continue
             t0 = time.perf_counter()
             designs[name] = _design_job(name, *syn_args, out)
+            _write_design(name, designs[name], out)
             t_design += time.perf_counter() - t0
             _record_design(name, designs[name], synthesis, notes, prog, log)
         t0 = time.perf_counter()
@@ -201,6 +262,7 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
         for name, fut in pending.items():
             t0 = time.perf_counter()
             designs[name] = fut.result()
+            _write_design(name, designs[name], out)
             t_design += time.perf_counter() - t0
             _record_design(name, designs[name], synthesis, notes, prog, log)
             t0 = time.perf_counter()
@@ -209,9 +271,20 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
                     _run(run_name, design_name, speed_control, designs, out, veh, tyre, road,
                          st, results_runs, sims, notes, prog, log)
             t_sim += time.perf_counter() - t0
+        finished = True
     finally:
         if pool is not None:
-            pool.shutdown(cancel_futures=True)
+            if not finished:  # an error or Ctrl-C: do not wait minutes for the lpv-full worker
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    proc.kill()
+            pool.shutdown(wait=finished, cancel_futures=True)
+    failed = [DESIGNS[n] for n, job in designs.items() if not job["ok"]]
+    if failed:
+        first = next(job["error"] for job in designs.values() if not job["ok"])
+        raise InfeasibleError(f"design(s) {', '.join(failed)} infeasible with the common "
+                              f"synthesis settings ({first}); no results written",
+                              {n: designs[n].get("diagnosis") for n in designs
+                               if not designs[n]["ok"]})
     timings["design_s"] = t_design  # main-process time spent designing or waiting for a design
     timings["simulate_s"] = t_sim
     results_runs = {name: results_runs[name] for name, _, _ in RUNS if name in results_runs}
@@ -234,7 +307,7 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
     timings["total_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "results.json", results)
     log.info("timings %s", timings)
-    prog.say(f"wrote {out / 'results.json'} ({timings['total_s']:.1f} s in all)")
+    prog.say(f"results.json ready ({timings['total_s']:.1f} s in all)")
     return results
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 from lpvlane.control.lateral import lateral_controller
@@ -48,6 +49,9 @@ def check_plant(spec: dict, veh, tyre, context: str) -> str | None:
 def cli_simulate(args) -> int:
     path = Path(args.controller)
     out = check_output_file(args.out, (".parquet", ".csv"))
+    figures = getattr(args, "figures", None)
+    if figures is not None:
+        check_output_file(figures, (".png", ".svg", ".pdf"), what="--figures")
     spec = read_controller_json(path)
     st = load_settings(args.config)
     road = get_road(args.road)
@@ -74,6 +78,13 @@ def cli_simulate(args) -> int:
     else:
         res.to_parquet(out)
     print(f"wrote {out} ({len(res)} rows)")
-    for key, val in run_metrics(res).items():
-        print(f"  {key:26s} {val}")
+    from lpvlane.experiments.plot import format_metrics, plot_run_files, polytope_warning
+
+    metrics = run_metrics(res)
+    print(format_metrics(metrics))
+    warn = polytope_warning(path.stem, metrics)
+    if warn:
+        print(f"warning: {warn}", file=sys.stderr)
+    if figures is not None:
+        print(f"wrote {plot_run_files([str(out)], figures)}")
     return status
