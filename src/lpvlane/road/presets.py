@@ -1,20 +1,28 @@
-"""Road presets: the interchange test manoeuvre and a seeded highway family for data collection.
+"""Road presets: the interchange test manoeuvre, a seeded highway family for data collection,
+and the parametric kinds of scenario suites (``arc``, ``s-bend``, ``lane-change``), plus roads
+read from OpenDRIVE files (``xodr``, :mod:`lpvlane.road.xodr`).
 
-All presets have zero bank and start at the origin heading east (``psi = 0``).
+All parametric presets have zero bank and start at the origin heading east (``psi = 0``).
+:func:`road_from_spec` builds any of them from a TOML/JSON table ``{kind = ..., ...}`` with
+strict key and type checks (the scenario-suite interface).
 """
 
 from __future__ import annotations
 
+import inspect
 import math
-from typing import Callable
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
-from lpvlane.errors import ParameterError
-from lpvlane.validation import check_int
+from lpvlane.errors import ConfigError, ParameterError
+from lpvlane.validation import check_choice, check_int, check_range
 from lpvlane.road.geometry import Arc, Clothoid, Road, Segment, Straight
 
-__all__ = ["interchange", "highway", "highway_family", "get_road", "ROAD_NAMES"]
+__all__ = ["interchange", "highway", "highway_family", "arc", "s_bend", "lane_change",
+           "get_road", "road_from_spec", "ROAD_NAMES", "ROAD_KINDS"]
 
 
 def interchange(
@@ -153,13 +161,222 @@ def highway_family(n: int, seed: int = 0, **kwargs: object) -> list[Road]:
     return [highway(seed, i, **kwargs) for i in range(int(n))]  # type: ignore[arg-type]
 
 
-_REGISTRY: dict[str, Callable[..., Road]] = {"interchange": interchange, "highway": highway}
+def _curve(radius_m: float, direction: str, angle_deg: float, transition_m: float,
+           context: str) -> list[Segment]:
+    """Clothoid 0 -> k, arc, clothoid k -> 0 turning ``angle_deg`` IN TOTAL (clothoids included)."""
+    check_choice("direction", direction, ("left", "right"), context=context)
+    r = check_range("radius_m", radius_m, 1.0, 1.0e5, context=context)
+    lt = check_range("transition_m", transition_m, 0.0, 1.0e4, context=context)
+    ang = check_range("angle_deg", angle_deg, 0.0, 360.0, low_open=True, high_open=True,
+                      context=context)
+    turn_cl = math.degrees(lt / r)  # two clothoids of length lt turn lt / r rad together
+    arc_deg = ang - turn_cl
+    if arc_deg < -1e-9:
+        raise ParameterError("angle_deg", angle_deg,
+                             f">= {turn_cl:.4g} deg = the turn of the two transitions "
+                             f"(transition_m / radius_m) for radius_m = {r:g}", context)
+    k = (1.0 if direction == "left" else -1.0) / r
+    segs: list[Segment] = []
+    if lt > 0.0:
+        segs.append(Clothoid(lt, 0.0, k))
+    if arc_deg > 1e-9:
+        segs.append(Arc.from_angle(arc_deg, r, direction))
+    if lt > 0.0:
+        segs.append(Clothoid(lt, k, 0.0))
+    return segs
+
+
+def _straight(length_m: float, field: str, context: str) -> list[Segment]:
+    length = check_range(field, length_m, 0.0, 1.0e5, context=context)
+    return [Straight(length)] if length > 0.0 else []
+
+
+def arc(
+    radius_m: float = 200.0,
+    direction: str = "left",
+    angle_deg: float = 90.0,
+    transition_m: float = 60.0,
+    approach_m: float = 200.0,
+    exit_m: float = 200.0,
+    lane_width_m: float = 3.5,
+) -> Road:
+    """One curve: straight, clothoid 0 -> 1/R, arc, clothoid back to 0, straight.
+
+    ``angle_deg`` is the TOTAL heading change, transitions included (the clothoids turn
+    ``transition_m / radius_m`` rad together, the arc the rest), in (0, 360) deg; it must be at
+    least the clothoids' turn. ``transition_m = 0`` gives a bare arc (curvature step).
+
+    Parameters
+    ----------
+    radius_m : float
+        Arc radius [m], [1, 1e5].
+    direction : {"left", "right"}
+    angle_deg : float
+        Total heading change [deg].
+    transition_m : float
+        Length of each clothoid [m], >= 0.
+    approach_m, exit_m : float
+        Straight before and after [m], >= 0.
+    lane_width_m : float
+        Lane width [m].
+    """
+    ctx = "arc"
+    segs = (_straight(approach_m, "approach_m", ctx)
+            + _curve(radius_m, direction, angle_deg, transition_m, ctx)
+            + _straight(exit_m, "exit_m", ctx))
+    return Road(segs, name=f"arc-{direction}-R{radius_m:g}", lane_width_m=lane_width_m)
+
+
+def s_bend(
+    radius_m: float = 200.0,
+    angle_deg: float = 45.0,
+    transition_m: float = 60.0,
+    direction: str = "left",
+    middle_m: float = 0.0,
+    approach_m: float = 150.0,
+    exit_m: float = 150.0,
+    lane_width_m: float = 3.5,
+) -> Road:
+    """Reverse curve: a curve to ``direction`` and the same curve the other way.
+
+    Each curve is as in :func:`arc` (``angle_deg`` its total heading change), so the road ends
+    parallel to its start; ``middle_m`` is a straight between the two (0: the clothoids meet
+    and the curvature passes through zero, as on a reverse curve).
+    """
+    ctx = "s-bend"
+    other = "right" if direction == "left" else "left"
+    segs = (_straight(approach_m, "approach_m", ctx)
+            + _curve(radius_m, direction, angle_deg, transition_m, ctx)
+            + _straight(middle_m, "middle_m", ctx)
+            + _curve(radius_m, other, angle_deg, transition_m, ctx)
+            + _straight(exit_m, "exit_m", ctx))
+    return Road(segs, name=f"s-bend-{direction}-R{radius_m:g}", lane_width_m=lane_width_m)
+
+
+def _lane_change_segments(kappa: float, length_m: float) -> list[Segment]:
+    q = 0.25 * length_m
+    return [Clothoid(q, 0.0, kappa), Clothoid(q, kappa, 0.0), Clothoid(q, 0.0, -kappa),
+            Clothoid(q, -kappa, 0.0)]
+
+
+def lane_change(
+    offset_m: float = 3.5,
+    length_m: float = 100.0,
+    approach_m: float = 150.0,
+    exit_m: float = 150.0,
+    lane_width_m: float = 3.5,
+) -> Road:
+    """Lateral shift of the lane centre by ``offset_m`` (positive to the left) over ``length_m``.
+
+    Four clothoids of ``length_m / 4`` each (curvature 0 -> k -> 0 -> -k -> 0), so curvature is
+    continuous and the road ends parallel to its start; k is solved (Brent, 1e-10 m) so that the
+    exact lateral displacement equals ``offset_m``. ``length_m`` is the arc length of the
+    manoeuvre [m], (0, 2000]; ``|offset_m|`` in (0, 0.2 length_m].
+    """
+    ctx = "lane-change"
+    length = check_range("length_m", length_m, 0.0, 2000.0, low_open=True, context=ctx)
+    d = check_range("offset_m", offset_m, -0.2 * length, 0.2 * length, context=ctx)
+    if d == 0.0:
+        raise ParameterError("offset_m", offset_m, "non-zero, |offset_m| <= 0.2 length_m", ctx)
+    from scipy.optimize import brentq
+
+    def shift(k: float) -> float:
+        return Road(_lane_change_segments(k, length)).end_pose[1] - abs(d)
+
+    q = 0.25 * length
+    k0 = abs(d) / (2.0 * q * q)  # small-angle value: offset = 2 k q^2
+    k = brentq(shift, 0.5 * k0, min(2.0 * k0, 0.9 * math.pi / (2.0 * q), 1.0), xtol=1e-14)
+    k = math.copysign(k, d)
+    segs = (_straight(approach_m, "approach_m", ctx) + _lane_change_segments(k, length)
+            + _straight(exit_m, "exit_m", ctx))
+    return Road(segs, name=f"lane-change-{d:g}m-{length:g}m", lane_width_m=lane_width_m)
+
+
+def _xodr(path: str, road_id: str | None = None) -> Road:
+    """Reference line of an OpenDRIVE road (:func:`lpvlane.road.xodr.read_xodr`)."""
+    from lpvlane.road.xodr import read_xodr
+
+    return read_xodr(path, road_id)
+
+
+_REGISTRY: dict[str, Callable[..., Road]] = {
+    "interchange": interchange, "highway": highway, "arc": arc, "s-bend": s_bend,
+    "lane-change": lane_change, "xodr": _xodr,
+}
+#: Road kinds of the scenario-suite interface (``road = { kind = ..., ... }``).
+ROAD_KINDS: tuple[str, ...] = tuple(_REGISTRY)
 #: Valid names for :func:`get_road`.
 ROAD_NAMES: tuple[str, ...] = tuple(sorted(_REGISTRY))
 
 
+def road_parameters(kind: str) -> dict[str, Any]:
+    """Keyword parameters of a road kind and their defaults (``inspect.Parameter.empty`` if
+    required), e.g. for ``lpvlane presets``."""
+    sig = inspect.signature(_REGISTRY[kind])
+    return {n: p.default for n, p in sig.parameters.items()}
+
+
+def _check_type(kind: str, key: str, value: Any, annotation: str, context: str) -> None:
+    ann = str(annotation)
+    ok = True
+    if value is None:
+        ok = "None" in ann
+    elif "float" in ann:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif "int" in ann:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif key == "road_id":  # OpenDRIVE ids are strings; a TOML integer is accepted too
+        ok = isinstance(value, (str, int)) and not isinstance(value, bool)
+    elif "str" in ann:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ConfigError(f"{context}: road.{key} = {value!r} has the wrong type; "
+                          f"expected {ann} (road kind {kind!r})")
+
+
+def road_from_spec(spec: Mapping[str, Any], context: str = "road",
+                   base_dir: str | Path | None = None) -> Road:
+    """Build a road from a table ``{kind = "...", <parameters>}`` (the suite interface).
+
+    Unknown kinds, unknown keys and wrong types raise :class:`ConfigError`, bad values
+    :class:`ParameterError`, each in one line that starts with ``context``. For ``xodr`` a
+    relative ``path`` is taken relative to ``base_dir`` (the suite file's folder).
+    """
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f"{context}: road must be a table {{ kind = ..., ... }}, got {spec!r}")
+    kind = spec.get("kind")
+    if kind not in _REGISTRY:
+        raise ConfigError(f"{context}: road.kind = {kind!r} is unknown; allowed: "
+                          f"{list(ROAD_KINDS)}")
+    sig = inspect.signature(_REGISTRY[kind])
+    kwargs = {k: v for k, v in spec.items() if k != "kind"}
+    unknown = sorted(set(kwargs) - set(sig.parameters))
+    if unknown:
+        raise ConfigError(f"{context}: unknown road key(s) {unknown} for kind {kind!r}; "
+                          f"allowed: {sorted(sig.parameters)}")
+    missing = [n for n, p in sig.parameters.items()
+               if p.default is inspect.Parameter.empty and n not in kwargs]
+    if missing:
+        raise ConfigError(f"{context}: road kind {kind!r} needs key(s) {missing}")
+    for key, value in kwargs.items():
+        _check_type(kind, key, value, sig.parameters[key].annotation, context)
+    if kind == "xodr":
+        p = Path(kwargs["path"])
+        if not p.is_absolute() and base_dir is not None:
+            p = Path(base_dir) / p
+        kwargs["path"] = str(p)
+        if kwargs.get("road_id") is not None:
+            kwargs["road_id"] = str(kwargs["road_id"])
+    try:
+        return _REGISTRY[kind](**kwargs)
+    except ParameterError as exc:
+        raise ParameterError(f"road.{exc.field}", exc.value, exc.allowed, context) from None
+    except ConfigError as exc:
+        raise ConfigError(f"{context}: {exc}") from None
+
+
 def get_road(name: str, **kwargs: object) -> Road:
-    """Road preset by name (``"interchange"`` or ``"highway"``), keyword arguments passed on.
+    """Road preset by name (one of :data:`ROAD_NAMES`), keyword arguments passed on.
 
     Raises
     ------
