@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -152,9 +153,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         st = quick(st)
     prog = _HeartbeatProgress(not args.no_progress)
     try:
-        results = reproduce(st, args.out, prog)
-        with prog.stage("report"):
-            page = build_report(args.out)
+        # The report is built in the run's staging folder, before it is swapped in.
+        results = reproduce(st, args.out, prog, finish=build_report)
+        page = Path(args.out) / "report.html"
     finally:
         prog.close()
     comp = results["comparison"]
@@ -306,11 +307,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(handler(args) or 0)
     except LpvlaneError as exc:
         # Our own errors carry a diagnosis; show it without a traceback.
-        print(f"lpvlane {args.command}: error: {exc}", file=sys.stderr)
+        print(f"lpvlane {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        # A file the command touches: name it (no traceback).
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        print(f"lpvlane {args.command}: error: {where or 'I/O'}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # noqa: BLE001 - last resort: one line naming the problem
+        if os.environ.get("LPVLANE_TRACEBACK"):
+            raise
+        print(f"lpvlane {args.command}: internal error: {type(exc).__name__}: "
+              f"{_one_line(exc)} (set LPVLANE_TRACEBACK=1 for the traceback; please report "
+              "it)", file=sys.stderr)
+        return 70
     finally:
         if beat is not None:
             beat.close()
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line."""
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":  # pragma: no cover
