@@ -80,7 +80,9 @@ def phi_matrix(a_p: np.ndarray, b_p: np.ndarray, k_q: np.ndarray, P: np.ndarray,
 
 def certify(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, tau: float,
             alpha: float, gamma: float, *, state_scale: np.ndarray | None = None,
-            margin: float = 1e-9, min_eig_p: float = 1e-10) -> CertificateReport:
+            margin: float = 1e-9, min_eig_p: float = 1e-10,
+            gain_index: np.ndarray | None = None,
+            pairs: list[tuple[int, int]] | None = None) -> CertificateReport:
     """Re-check ``Phi_pp < 0``, ``Phi_pq + Phi_qp < 0`` and ``P > 0`` in numpy.
 
     Parameters
@@ -101,10 +103,21 @@ def certify(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, tau: flo
         ``D``: the theorem is applied in the scaled state ``x~ = D^-1 x``, i.e. the perturbation
         bound is ``||D^-1 g|| <= gamma ||D^-1 x||`` (None: D = I, the paper's literal norm).
         ``A, B, K, P`` are given in the original coordinates and transformed here.
+    gain_index : (N,) int array, optional
+        Vertex i is closed with ``K[gain_index[i]]`` (default i); ``K`` then has
+        ``max(gain_index) + 1`` rows (residual product set: the gain of the eta vertex).
+    pairs : list of (i, j), optional
+        The conditions checked, ``Phi(i, j) + Phi(j, i)`` (``Phi(i, i)`` for i = j) with
+        ``Phi(i, j)`` built from ``A_i + B_i K_{gain_index[j]}``; default all i <= j.
     """
     A = np.asarray(A, float)
     B = np.asarray(B, float)
-    K = np.asarray(K, float).reshape(A.shape[0], 1, A.shape[1])
+    nv = A.shape[0]
+    if nv == 0 or A.ndim != 3:
+        return CertificateReport(np.inf, (0, 0), -np.inf, [], gamma, alpha, float(tau), False,
+                                 reasons=["empty vertex set"])
+    gidx = np.arange(nv) if gain_index is None else np.asarray(gain_index, int).reshape(nv)
+    K = np.asarray(K, float).reshape(int(gidx.max()) + 1, 1, A.shape[1])
     P = 0.5 * (np.asarray(P, float) + np.asarray(P, float).T)
     if state_scale is not None:
         d = np.asarray(state_scale, float)
@@ -120,19 +133,21 @@ def certify(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, tau: flo
     eig_p = np.linalg.eigvalsh(P)
     scale = float(eig_p[-1]) if eig_p[-1] > 0 else 1.0
     pn, taun = P / scale, float(tau) / scale
-    nv = A.shape[0]
     pair_max: dict[str, float] = {}
     worst, worst_pair = -np.inf, (0, 0)
-    phis = [[phi_matrix(A[p], B[p], K[q], pn, alpha, taun, gamma) for q in range(nv)]
-            for p in range(nv)]
-    for p in range(nv):
-        for q in range(p, nv):
-            mat = phis[p][p] if p == q else phis[p][q] + phis[q][p]
-            lam = float(np.linalg.eigvalsh(0.5 * (mat + mat.T))[-1])
-            pair_max[f"Phi[{p},{q}]"] = lam
-            if lam > worst:
-                worst, worst_pair = lam, (p, q)
-    cl = [float(np.max(np.linalg.eigvals(A[p] + B[p] @ K[p]).real)) for p in range(nv)]
+    todo = [(p, q) for p in range(nv) for q in range(p, nv)] if pairs is None else pairs
+    if not todo or nv == 0:
+        return CertificateReport(np.inf, (0, 0), -np.inf, [], gamma, alpha, float(tau), False,
+                                 reasons=["empty vertex set"])
+    for p, q in todo:
+        mat = phi_matrix(A[p], B[p], K[gidx[p] if p == q else gidx[q]], pn, alpha, taun, gamma)
+        if p != q:
+            mat = mat + phi_matrix(A[q], B[q], K[gidx[p]], pn, alpha, taun, gamma)
+        lam = float(np.linalg.eigvalsh(0.5 * (mat + mat.T))[-1])
+        pair_max[f"Phi[{p},{q}]"] = lam
+        if lam > worst:
+            worst, worst_pair = lam, (p, q)
+    cl = [float(np.max(np.linalg.eigvals(A[p] + B[p] @ K[gidx[p]]).real)) for p in range(nv)]
     min_rel = float(eig_p[0] / scale) if eig_p[-1] > 0 else float(eig_p[0])
     if worst > -margin:
         reasons.append(f"max eig Phi = {worst:.3e} at pair {worst_pair} > -{margin:g}")
@@ -162,3 +177,56 @@ def gamma_required(A_true: np.ndarray, B_true: np.ndarray, A_hat: np.ndarray,
     norms = np.linalg.norm(g, ord=2, axis=(1, 2))
     i = int(np.argmax(norms))
     return float(norms[i]), i
+
+
+#: Relative tolerance of the re-checked synthesis constraints (gain bound, initial set): the
+#: solver meets them to its own tolerance (1e-7 by default); a violation beyond this is real.
+CONSTRAINT_RTOL: float = 1e-6
+
+
+def check_constraints(P: np.ndarray, K: np.ndarray, state_scale: np.ndarray | None,
+                      gain_bound_rad: float | None, rtol: float = CONSTRAINT_RTOL
+                      ) -> tuple[dict, list[str]]:
+    """Re-check, in numpy, the synthesis constraints other than the Phi conditions.
+
+    * Initial set inside the invariant ellipsoid: ``Q~ >= I`` in the scaled state, i.e.
+      ``lambda_max(D P D) <= 1`` (this is what gives the gain bound its meaning; without it any
+      gain passes after rescaling P).
+    * Gain bound (Boyd et al. 1994, 7.2.3): ``max_p sqrt(K_p P^-1 K_p') <= gain_bound_rad``:
+      ``|K_p x| <= gain_bound_rad`` on ``{x' P x <= 1}``.
+
+    Parameters
+    ----------
+    P : (n, n) Lyapunov matrix in original coordinates (unnormalised, as designed).
+    K : (N, 1, n) vertex gains.
+    state_scale : D (None: identity).
+    gain_bound_rad : the claimed bound [rad]; None skips that check.
+
+    Returns
+    -------
+    (numbers, reasons): ``{"initial_set_max_eig", "gain_bound_achieved_rad",
+    "gain_bound_rad"}`` and the list of violations (empty when all hold).
+    """
+    P = 0.5 * (np.asarray(P, float) + np.asarray(P, float).T)
+    n = P.shape[0]
+    k = np.asarray(K, float).reshape(-1, n)
+    d = np.ones(n) if state_scale is None else np.asarray(state_scale, float)
+    reasons: list[str] = []
+    nums: dict = {"gain_bound_rad": gain_bound_rad}
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(k))):
+        return nums, ["non-finite P or K"]
+    eig = np.linalg.eigvalsh(P)
+    if eig[0] <= 0:
+        return nums, [f"P not positive definite (lambda_min = {eig[0]:.3e})"]
+    init = float(np.linalg.eigvalsh(P * d[:, None] * d[None, :])[-1])
+    nums["initial_set_max_eig"] = init
+    if init > 1.0 + rtol:
+        reasons.append(f"initial set not inside the invariant ellipsoid: lambda_max(D P D) = "
+                       f"{init:.6g} > 1")
+    pinv = np.linalg.inv(P)
+    achieved = float(np.sqrt(max(float(np.max(np.einsum("pi,ij,pj->p", k, pinv, k))), 0.0)))
+    nums["gain_bound_achieved_rad"] = achieved
+    if gain_bound_rad is not None and achieved > gain_bound_rad * (1.0 + rtol):
+        reasons.append(f"gain bound violated: max_p sqrt(K_p P^-1 K_p') = {achieved:.4g} rad "
+                       f"> gain_bound_rad = {gain_bound_rad:g} rad")
+    return nums, reasons
