@@ -16,6 +16,10 @@ road), following :mod:`lpvlane.conventions`:
   ``CG + L (cos psi, sin psi)`` is ``(L, 0)`` in the body frame);
 * ``curvature = y'' / (1 + y'^2)^1.5`` at the CG foot (``~= 2 c2``; positive for a left bend).
 
+The points are sampled and fitted in the compiled kernel :func:`lpvlane.road._kernel.camera_frame`
+(weighted least squares by Householder QR of the column-scaled Vandermonde matrix, the same
+minimiser numpy's ``polyfit`` computes by SVD), which the compiled closed loop calls too.
+
 Fit weighting: a cubic cannot follow a tight bend over the whole view (on R = 80 m the
 quartic term of the arc is 0.6 m at 40 m), so the squared least-squares residuals are weighted
 by ``1 / (1 + (x / fit_scale_m)^2)^4``, i.e. a point std ``~ (1 + (x / fit_scale_m)^2)^2``
@@ -43,6 +47,7 @@ import numpy as np
 
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_int, check_range
+from lpvlane.road import _kernel
 from lpvlane.road.geometry import Road
 
 __all__ = ["CameraSettings", "LaneMeasurement", "LaneCamera", "ImuSettings", "Imu"]
@@ -128,26 +133,15 @@ class LaneMeasurement:
         return self.e_psiL - self.e_psi
 
 
-def _poly_foot(c: np.ndarray, xq: float) -> tuple[float, float, float]:
-    """(signed offset [m], heading error [rad], curvature [1/m]) of body point (xq, 0)."""
-    c0, c1, c2, c3 = (float(v) for v in c)
-    x = xq
-    for _ in range(20):
-        y = c0 + x * (c1 + x * (c2 + x * c3))
-        yp = c1 + x * (2.0 * c2 + 3.0 * c3 * x)
-        ypp = 2.0 * c2 + 6.0 * c3 * x
-        g = (x - xq) + y * yp
-        gp = 1.0 + yp * yp + y * ypp
-        dx = g / gp if gp > 0.1 else g / 0.1
-        x -= dx
-        if abs(dx) < 1e-12:
-            break
-    y = c0 + x * (c1 + x * (c2 + x * c3))
-    yp = c1 + x * (2.0 * c2 + 3.0 * c3 * x)
-    ypp = 2.0 * c2 + 6.0 * c3 * x
-    nrm = math.sqrt(1.0 + yp * yp)
-    offset = ((xq - x) * (-yp) - y) / nrm
-    return offset, -math.atan(yp), ypp / nrm**3
+def point_offsets(settings: CameraSettings) -> np.ndarray:
+    """Arc-length offsets of the sampled lane points ahead of the CG foot point [m]."""
+    return np.linspace(settings.min_range_m, settings.detection_range_m, settings.n_points)
+
+
+def frame_noise(settings: CameraSettings, frame: int) -> np.ndarray:
+    """Body-frame lateral noise of the lane points of frame ``frame`` [m]."""
+    rng = np.random.default_rng([settings.seed, int(frame)])
+    return rng.normal(0.0, settings.noise_std_m, settings.n_points)
 
 
 class LaneCamera:
@@ -167,6 +161,9 @@ class LaneCamera:
         self.settings = settings if settings is not None else CameraSettings()
         self.road = road
         self._period_s = 1.0 / self.settings.rate_hz
+        st = self.settings
+        self._offsets = point_offsets(st)
+        self._frame = np.zeros(_kernel.N_FRAME)
         self.reset()
 
     def reset(self) -> None:
@@ -202,30 +199,20 @@ class LaneCamera:
         hint = s_hint_m if s_hint_m is not None else self._s_hint
         s_cg = rd.project_fast(x, y, psi, hint).s_m
         self._s_hint = s_cg
-        s = s_cg + np.linspace(st.min_range_m, st.detection_range_m, st.n_points)
-        p = rd.position(s)
-        c, sn = math.cos(psi), math.sin(psi)
-        dx, dy = p[:, 0] - x, p[:, 1] - y
-        xb, yb = c * dx + sn * dy, -sn * dx + c * dy
-        if st.noise_std_m > 0.0:
-            rng = np.random.default_rng([st.seed, int(frame)])
-            yb = yb + rng.normal(0.0, st.noise_std_m, yb.shape)
-        seen = (s <= rd.length_m) & (np.hypot(xb, yb) <= st.detection_range_m) & (xb >= -1.0)
-        n_used = int(np.count_nonzero(seen))
-        if n_used < 6:
+        noisy = st.noise_std_m > 0.0
+        noise = frame_noise(st, frame) if noisy else self._offsets  # (unused without noise)
+        out = self._frame
+        _kernel.camera_frame(rd.kernel_data(), x, y, psi, s_cg, self._offsets, noise, noisy,
+                             st.detection_range_m, st.fit_scale_m, st.lookahead_m, out)
+        n_used = int(out[_kernel.F_NUSED])
+        if out[_kernel.F_VALID] == 0.0:
             h = self._held
             return LaneMeasurement(time_s, h.e_y, h.e_psi, h.e_yL, h.e_psiL, h.curvature,
                                    h.coefficients, False, n_used, st.lookahead_m)
-        # polyfit squares w: residual weight 1/(1 + (x/scale)^2)^4 ~ 1/sigma(x)^2 with
-        # sigma(x) ~ (1 + (x/scale)^2)^2, strongly favouring the near field where L lies.
-        w = 1.0 / (1.0 + (xb[seen] / st.fit_scale_m) ** 2) ** 2
-        coef = np.polynomial.polynomial.polyfit(xb[seen], yb[seen], 3, w=w)
-        e_y, e_psi, kappa = _poly_foot(coef, 0.0)
-        e_yl, e_psil, _ = _poly_foot(coef, st.lookahead_m)
-        cf = (float(coef[0]), float(coef[1]), float(coef[2]), float(coef[3]))
+        e_y, e_psi, e_yl, e_psil, kappa, c0, c1, c2, c3 = (float(v) for v in out[2:])
         return LaneMeasurement(
-            time_s, e_y, e_psi, e_yl, e_psil, kappa, cf, True, n_used, st.lookahead_m
-        )
+            time_s, e_y, e_psi, e_yl, e_psil, kappa, (c0, c1, c2, c3), True, n_used,
+            st.lookahead_m)
 
     def _pose_at(self, t: float) -> tuple[float, float, float]:
         buf = self._buf

@@ -32,7 +32,6 @@ Performance (measured on the development machine, Python 3, numpy)
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence, Union
@@ -40,6 +39,7 @@ from typing import NamedTuple, Sequence, Union
 import numpy as np
 
 from lpvlane.errors import ParameterError
+from lpvlane.road import _kernel
 from lpvlane.validation import check_range
 
 __all__ = ["Straight", "Clothoid", "Arc", "Segment", "Road", "Projection", "make_road"]
@@ -280,19 +280,22 @@ class Road:
         self.max_abs_curvature: float = float(
             max(max(abs(g.kappa_start), abs(g.kappa_end)) for g in segs)
         )
-        # Python lists for the scalar fast path: list indexing is ~5x faster than numpy scalars.
-        self._L = [
-            list(map(float, a))
-            for a in (self._s0, self._x0, self._y0, self._p0, self._k0, self._dk, self._nh)
-        ]
-        self._Li = [list(map(int, a)) for a in (self._kind, self._noff, self._nn)]
-        self._nxl, self._nyl = self._nx.tolist(), self._ny.tolist()
         m_tab = max(2, math.ceil(s / table_step_m) + 1)
         self.table_s_m = np.linspace(0.0, s, m_tab)
         self.table_step_m = s / (m_tab - 1)
         tx, ty, tp, tk = self._eval(self.table_s_m)
         self.table_x_m, self.table_y_m, self.table_psi_rad, self.table_kappa_1pm = tx, ty, tp, tk
         self._kdtree = None
+        self._geo = (
+            np.ascontiguousarray(self._s0),
+            np.ascontiguousarray(np.column_stack(
+                [self._x0, self._y0, self._p0, self._k0, self._dk, self._nh])),
+            np.ascontiguousarray(np.column_stack([self._kind, self._noff, self._nn])),
+            np.ascontiguousarray(self._nx), np.ascontiguousarray(self._ny),
+            np.ascontiguousarray(self.table_s_m), np.ascontiguousarray(self.table_x_m),
+            np.ascontiguousarray(self.table_y_m), np.array(_GL_XL), np.array(_GL_WL),
+            np.array([s, self.table_step_m]),
+        )
 
     # ------------------------------------------------------------------ construction helpers
     @staticmethod
@@ -466,74 +469,26 @@ class Road:
             )
         return Projection(s_out, lat, he, pk, clamped)
 
-    def _eval_scalar(self, s: float) -> tuple[float, float, float, float]:
-        s0l, x0l, y0l, p0l, k0l, dkl, nhl = self._L
-        length = self.length_m
-        sc = 0.0 if s < 0.0 else (length if s > length else s)
-        i = bisect.bisect_right(s0l, sc) - 1
-        if i >= len(self.segments):
-            i = len(self.segments) - 1
-        u = sc - s0l[i]
-        p0, k0, dk = p0l[i], k0l[i], dkl[i]
-        psi = p0 + k0 * u + 0.5 * dk * u * u
-        kap = k0 + dk * u
-        if self._Li[0][i] == _KIND_CLOTHOID:
-            h = nhl[i]
-            j = min(int(u / h), self._Li[2][i] - 1)
-            ua = j * h
-            du = u - ua
-            sx = sy = 0.0
-            for xi, wi in zip(_GL_XL, _GL_WL):
-                uq = ua + 0.5 * du * (1.0 + xi)
-                a = p0 + k0 * uq + 0.5 * dk * uq * uq
-                sx += wi * math.cos(a)
-                sy += wi * math.sin(a)
-            b = self._Li[1][i] + j
-            x, y = self._nxl[b] + 0.5 * du * sx, self._nyl[b] + 0.5 * du * sy
-        else:
-            half = 0.5 * k0 * u
-            chord = u * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0)
-            x, y = x0l[i] + chord * math.cos(p0 + half), y0l[i] + chord * math.sin(p0 + half)
-        if s != sc:
-            e = s - sc
-            x, y, kap = x + e * math.cos(psi), y + e * math.sin(psi), 0.0
-        return x, y, psi, kap
+    def kernel_data(self) -> tuple:
+        """Array form of the road for the compiled kernels (:mod:`lpvlane.road._kernel`)."""
+        return self._geo
 
     def project_fast(
         self, x_m: float, y_m: float, psi_rad: float = math.nan, s_hint: float | None = None,
         window_m: float = 25.0,
     ) -> Projection:
-        """Scalar projection for the control loop (pure-Python Newton from ``s_hint``).
+        """Scalar projection for the control loop (compiled Newton from ``s_hint``).
 
-        Same result as :meth:`project`; about 5 us per call with a hint within a few
-        metres (falls back to :meth:`project` when no hint is given or Newton ends farther than
-        ``window_m`` from the hint). Pass the previous step's ``s_m`` as ``s_hint``.
+        Same result as :meth:`project` (to rounding); :func:`lpvlane.road._kernel.project_hint`,
+        about 1 us per call from Python. Without a hint, :meth:`project` (global KD-tree); when
+        Newton does not converge or ends farther than ``window_m`` from the hint, the kernel's
+        port of the windowed search of :meth:`project`. Pass the previous step's ``s_m``.
         """
-        psi_opt = None if math.isnan(psi_rad) else psi_rad
         if s_hint is None or not math.isfinite(s_hint):
-            return self.project(x_m, y_m, psi_opt)
-        length = self.length_m
-        s = min(max(float(s_hint), 0.0), length)
-        for _ in range(30):
-            px, py, pp, pk = self._eval_scalar(s)
-            dx, dy = x_m - px, y_m - py
-            c, sn = math.cos(pp), math.sin(pp)
-            lat = -dx * sn + dy * c
-            den = 1.0 - pk * lat
-            step = (dx * c + dy * sn) / (den if den > 0.2 else 0.2)
-            step = 5.0 if step > 5.0 else (-5.0 if step < -5.0 else step)
-            s += step
-            if -1e-10 < step < 1e-10:
-                break
-        else:  # no convergence (far-off hint, point near a centre of curvature): slow path
-            return self.project(x_m, y_m, psi_opt, s_hint, window_m)
-        if abs(s - s_hint) > window_m:
-            return self.project(x_m, y_m, psi_opt, s_hint, window_m)
-        px, py, pp, pk = self._eval_scalar(s)
-        lat = -(x_m - px) * math.sin(pp) + (y_m - py) * math.cos(pp)
-        he = (psi_rad - pp + math.pi) % (2.0 * math.pi) - math.pi
-        clamped = s < 0.0 or s > length
-        return Projection(min(max(s, 0.0), length), lat, he, pk, clamped)
+            return self.project(x_m, y_m, None if math.isnan(psi_rad) else psi_rad)
+        s, lat, he, pk, clamped = _kernel.project_hint(
+            self._geo, float(x_m), float(y_m), float(psi_rad), float(s_hint), float(window_m))
+        return Projection(s, lat, he, pk, clamped)
 
     def __repr__(self) -> str:
         return (

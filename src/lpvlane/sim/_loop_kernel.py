@@ -1,0 +1,323 @@
+"""The compiled closed loop: one numba kernel for the whole run (see ``docs/loop.md``).
+
+:func:`run_loop` executes control steps ``k = wi[I_K] ..`` of the loop of
+:func:`lpvlane.sim.closed_loop.simulate` step for step with the same kernels (road projection
+and camera frame of :mod:`lpvlane.road._kernel`, the lane-state estimator of
+:mod:`lpvlane.control.estimator`, the membership kernels of :mod:`lpvlane.lpv.membership`, the
+plant integrator of :mod:`lpvlane.plant.kernel`) and writes one row of ``LOG_COLUMNS`` per
+logged step. All loop state lives in the arrays passed in, so the kernel can return to Python
+(more camera noise or log rows needed) and resume exactly where it stopped.
+
+Layouts: ``prm`` float parameters ``P_*``, ``ip`` integer parameters ``Q_*``, ``ws`` float
+state ``W_*``, ``wi`` integer state ``I_*``. Return codes ``R_*``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from lpvlane.control.estimator import lane_estimator_step
+from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
+from lpvlane.plant import kernel as PK
+from lpvlane.road import _kernel as RK
+
+(P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
+ P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_KP, P_KD, P_TAUF, P_AMAX, P_DMAX, P_MASS,
+ P_DRAGC, P_RRC, P_DT_PLANT, P_WINDOW) = range(22)
+N_PRM = 22
+(Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
+ Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_FF, Q_NBUF) = range(13)
+N_IP = 13
+W_SHINT, W_TPLANT, W_STEER, W_FX, W_PREV_ERR, W_DERR, W_HAS_PREV = range(7)
+N_WS = 7
+(I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
+ I_NEED_FRAME, I_HAS_XI) = range(12)
+N_WI = 12
+#: Membership kinds.
+MEM_FIXED, MEM_SIMPLEX, MEM_BOX = 0, 1, 2
+#: Return codes: finished, need input from Python (then call again), errors.
+R_ROAD_END, R_MAX_DURATION, R_NEED_NOISE, R_LOG_FULL = 0, 1, 2, 3
+R_ERR_STEER, R_ERR_SCHEDULING, R_ERR_PLANT = 10, 11, 12
+#: Held camera frame: the kernel frame layout plus its capture time and a has-frame flag.
+H_TIME = RK.N_FRAME
+H_SIZE = RK.N_FRAME + 1
+
+
+@numba.njit(cache=True)
+def _interp(x, xp, fp):
+    """``numpy.interp`` for one point (same branches and arithmetic)."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x == xp[n - 1]:
+        return fp[n - 1]
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:          # largest j with xp[j] <= x
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    j = lo
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(r) and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return r
+
+
+@numba.njit(cache=True)
+def _pose_at(poses, nbuf, j0, k, t):
+    """Pose at capture time ``t`` from the pose ring (steps j0..k), as ``LaneCamera._pose_at``."""
+    b0 = j0 % nbuf
+    if t <= poses[b0, 0]:
+        return poses[b0, 1], poses[b0, 2], poses[b0, 3]
+    for j in range(j0, k):
+        a0 = j % nbuf
+        a1 = (j + 1) % nbuf
+        t0 = poses[a0, 0]
+        t1 = poses[a1, 0]
+        if t0 <= t <= t1:
+            a = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            dp = RK.pymod(poses[a1, 3] - poses[a0, 3] + math.pi, 2.0 * math.pi) - math.pi
+            return (poses[a0, 1] + a * (poses[a1, 1] - poses[a0, 1]),
+                    poses[a0, 2] + a * (poses[a1, 2] - poses[a0, 2]), poses[a0, 3] + a * dp)
+    bk = k % nbuf
+    return poses[bk, 1], poses[bk, 2], poses[bk, 3]
+
+
+@numba.njit(cache=True)
+def _frame_index(t, prm):
+    return int(math.floor((t - prm[P_CAM_LAT]) / prm[P_CAM_PERIOD] + 1e-9))
+
+
+@numba.njit(cache=True)
+def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_hist,
+             est_params, imu_noise, stiff_noise, mem_off, mem_scale, mem_us, sx_t, sx_q, sx_v,
+             bx_lo, bx_inv, bx_bits, gains, xi, eta, prof_s, prof_v, prof_a, xp, pp, tc,
+             work, aux, dxs, log):
+    """Run control steps until the road end, the step limit, an error or a request.
+
+    Returns an ``R_*`` code; ``wi[I_K]`` is the step it stopped at (for ``R_NEED_NOISE`` /
+    ``R_LOG_FULL`` the step is not started and the call can simply be repeated).
+    """
+    dt = prm[P_DT]
+    lk = prm[P_LK]
+    n_steps = ip[Q_NSTEPS]
+    n_sub = ip[Q_NSUB]
+    nbuf = ip[Q_NBUF]
+    log_every = ip[Q_LOG_EVERY]
+    frame = np.zeros(RK.N_FRAME)
+    xhat = np.zeros(4)
+    xc = np.zeros(4)
+    theta = np.zeros(5)
+    n_v = gains.shape[0]
+    k = wi[I_K]
+    while k < n_steps:
+        t = k * dt
+        # Requests to Python before any side effect of step k.
+        kc = _frame_index(t, prm)
+        new_frame = kc >= 0 and kc > wi[I_LASTK]
+        if new_frame and ip[Q_CAM_NOISE] != 0 and not (
+                wi[I_NOISE_K0] <= kc < wi[I_NOISE_K0] + noise.shape[0]):
+            wi[I_K] = k
+            wi[I_NEED_FRAME] = kc
+            return R_NEED_NOISE
+        if k % log_every == 0 and wi[I_ROW] >= log.shape[0]:
+            wi[I_K] = k
+            return R_LOG_FULL
+        x = xp[PK.S_X]
+        y = xp[PK.S_Y]
+        psi = xp[PK.S_PSI]
+        vx = xp[PK.S_VX]
+        vy = xp[PK.S_VY]
+        r = xp[PK.S_R]
+        s_m, lat, he, kap, _ = RK.project_hint(geo, x, y, psi, ws[W_SHINT], prm[P_WINDOW])
+        ws[W_SHINT] = s_m
+        if s_m >= prm[P_S_END]:
+            wi[I_K] = k
+            return R_ROAD_END
+        lx = x + lk * math.cos(psi)
+        ly = y + lk * math.sin(psi)
+        _, e_yl_true, e_psil_true, _, _ = RK.project_hint(geo, lx, ly, psi, s_m + lk,
+                                                         prm[P_WINDOW])
+        # --- camera: pose ring buffer, frame at k / rate, latency, zero-order hold ----------
+        nb = k % nbuf
+        poses[nb, 0] = t
+        poses[nb, 1] = x
+        poses[nb, 2] = y
+        poses[nb, 3] = psi
+        keep_after = t - prm[P_CAM_LAT] - prm[P_CAM_PERIOD]
+        while wi[I_J0] < k and poses[(wi[I_J0] + 1) % nbuf, 0] <= keep_after:
+            wi[I_J0] += 1
+        if new_frame:
+            t_c = kc * prm[P_CAM_PERIOD]
+            cx, cy, cp = _pose_at(poses, nbuf, wi[I_J0], k, t_c)
+            s_cg = RK.project_hint(geo, cx, cy, cp, s_m, prm[P_WINDOW])[0]
+            row_n = kc - wi[I_NOISE_K0] if ip[Q_CAM_NOISE] != 0 else 0
+            RK.camera_frame(geo, cx, cy, cp, s_cg, offsets, noise[row_n],
+                            ip[Q_CAM_NOISE] != 0, prm[P_CAM_RANGE], prm[P_CAM_SCALE], lk, frame)
+            if frame[RK.F_VALID] != 0.0:
+                for i in range(RK.N_FRAME):
+                    held[i] = frame[i]
+            else:
+                held[RK.F_VALID] = 0.0
+                held[RK.F_NUSED] = frame[RK.F_NUSED]
+            held[H_TIME] = t_c
+            wi[I_LASTK] = kc
+        # --- IMU and lane-state estimator ----------------------------------------------------
+        r_meas = r + prm[P_IMU_BIAS]
+        r_meas = r_meas + (imu_noise[k] if ip[Q_IMU_NOISE] != 0 else 0.0)
+        if held[RK.F_VALID] != 0.0:
+            lane_estimator_step(est_state, est_hist, est_params, dt, r_meas, vx, 1.0,
+                                held[H_TIME], held[RK.F_EY], held[RK.F_EPSI], held[RK.F_EYL],
+                                held[RK.F_EPSIL], held[RK.F_KAPPA], xhat)
+        else:
+            lane_estimator_step(est_state, est_hist, est_params, dt, r_meas, vx, 0.0, math.nan,
+                                0.0, 0.0, 0.0, 0.0, 0.0, xhat)
+        de_y_true = vy * math.cos(he) + vx * math.sin(he)
+        if ip[Q_USE_TRUE] != 0:
+            xc[0] = e_yl_true
+            xc[1] = de_y_true
+            xc[2] = he
+            xc[3] = r
+        else:
+            for i in range(4):
+                xc[i] = xhat[i]
+        # --- scheduling and steering ---------------------------------------------------------
+        cf = aux[PK.A_CF]
+        cr = aux[PK.A_CR]
+        if ip[Q_STIFF_NOISE] != 0:
+            cf *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k]
+            cr *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k + 1]
+        theta[0] = vx
+        theta[1] = cf
+        theta[2] = cf / vx
+        theta[3] = cr
+        theta[4] = cr / vx
+        wi[I_STEPS] += 1
+        kind = ip[Q_MEMKIND]
+        if kind == MEM_FIXED:
+            xi[0] = 1.0
+        else:
+            for j in range(eta.shape[0]):
+                acc = 0.0
+                for i in range(5):
+                    acc += ((theta[i] - mem_off[i]) / mem_scale[i]) * mem_us[i, j]
+                eta[j] = acc
+            if kind == MEM_SIMPLEX:
+                outside = _simplex_kernel(sx_t, sx_q, sx_v, eta, prm[P_MEM_TOL], xi)
+            else:
+                outside = _box_kernel(bx_lo, bx_inv, bx_bits, eta, prm[P_MEM_TOL], xi)
+            wi[I_NEVAL] += 1
+            if outside:
+                if ip[Q_RAISE] != 0:
+                    wi[I_K] = k
+                    return R_ERR_SCHEDULING
+                wi[I_OUT] += 1
+        wi[I_HAS_XI] = 1
+        delta = 0.0
+        for i in range(4):
+            g = 0.0
+            for p in range(n_v):
+                g += xi[p] * gains[p, i]
+            delta += g * xc[i]
+        if not math.isfinite(delta):
+            ws[W_STEER] = delta
+            wi[I_K] = k
+            return R_ERR_STEER
+        lim = prm[P_STEER_LIM]
+        if abs(delta) > lim:
+            wi[I_SAT] += 1
+            delta = math.copysign(lim, delta)
+        # --- speed profile and PD ------------------------------------------------------------
+        if ip[Q_SPEED_CONTROL] != 0:
+            v_des = _interp(s_m, prof_s, prof_v)
+            a_des = _interp(s_m, prof_s, prof_a)
+        else:
+            v_des = prm[P_CRUISE]
+            a_des = 0.0
+        err = v_des - vx
+        if ws[W_HAS_PREV] != 0.0 and dt > 0:
+            raw = (err - ws[W_PREV_ERR]) / dt
+            a = dt / (prm[P_TAUF] + dt)
+            ws[W_DERR] += a * (raw - ws[W_DERR])
+        ws[W_PREV_ERR] = err
+        ws[W_HAS_PREV] = 1.0
+        acc = prm[P_KP] * err + prm[P_KD] * ws[W_DERR]
+        force_ff = 0.0
+        if ip[Q_FF] != 0:
+            acc += a_des
+            force_ff = prm[P_DRAGC] * vx ** 2 + prm[P_RRC]
+        acc = min(max(acc, -prm[P_DMAX]), prm[P_AMAX])
+        fx = prm[P_MASS] * acc + force_ff
+        # --- log -----------------------------------------------------------------------------
+        if k % log_every == 0:
+            row = log[wi[I_ROW]]
+            _log_row(row, ws[W_TPLANT], xp, aux, s_m, lat, he, e_yl_true, e_psil_true, kap,
+                     xhat, de_y_true, delta, fx, v_des, theta, xi)
+            wi[I_ROW] += 1
+        # --- plant ---------------------------------------------------------------------------
+        status, done = PK.integrate(xp, delta, fx, n_sub, prm[P_DT_PLANT], ip[Q_METHOD], pp,
+                                    tc, work, aux)
+        ws[W_TPLANT] += done * prm[P_DT_PLANT]
+        ws[W_STEER] = delta
+        ws[W_FX] = fx
+        PK.readout(xp, delta, fx, pp, tc, dxs, aux)
+        if status != PK.OK:
+            wi[I_PSTATUS] = status
+            wi[I_K] = k
+            return R_ERR_PLANT
+        k += 1
+    wi[I_K] = k
+    return R_MAX_DURATION
+
+
+@numba.njit(cache=True)
+def _log_row(row, t_s, xp, aux, s_m, lat, he, e_yl, e_psil, kap, xhat, de_y_true, steer, fx,
+             v_des, theta, xi):
+    """One row in ``LOG_COLUMNS`` order (plant readout, wheels, loop signals)."""
+    row[0] = t_s
+    row[1] = xp[PK.S_X]
+    row[2] = xp[PK.S_Y]
+    row[3] = xp[PK.S_PSI]
+    row[4] = xp[PK.S_VX]
+    row[5] = xp[PK.S_VY]
+    row[6] = xp[PK.S_R]
+    row[7] = aux[PK.A_AX]
+    row[8] = aux[PK.A_AY]
+    row[9] = xp[PK.S_PHI]
+    row[10] = xp[PK.S_PHID]
+    row[11] = xp[PK.S_DELTA]
+    row[12] = aux[PK.A_SRATE]
+    row[13] = aux[PK.A_CF]
+    row[14] = aux[PK.A_CR]
+    c = 15
+    for i in range(4):
+        row[c] = aux[PK.A_FZ + i]
+        row[c + 1] = aux[PK.A_ALPHA + i]
+        row[c + 2] = aux[PK.A_KAPPA + i]
+        c += 3
+    vals = (s_m, lat, he, e_yl, e_psil, kap, xhat[0], xhat[1], xhat[2], de_y_true, steer, fx,
+            v_des)
+    for v in vals:
+        row[c] = v
+        c += 1
+    for i in range(5):
+        row[c] = theta[i]
+        c += 1
+    mn = np.inf
+    for i in range(xi.shape[0]):
+        if xi[i] < mn:
+            mn = xi[i]
+    row[c] = mn

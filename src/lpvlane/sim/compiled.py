@@ -1,0 +1,268 @@
+"""Compiled closed loop: Python sets up arrays, one numba kernel runs the whole loop.
+
+:func:`simulate_compiled` gives the same :class:`~lpvlane.plant.SimResult` (columns
+``LOG_COLUMNS``, the same meta keys) as the Python loop :func:`lpvlane.sim.closed_loop.simulate`
+with ``engine="python"``, which is its test oracle; the kernel is
+:func:`lpvlane.sim._loop_kernel.run_loop`. Noise is drawn in Python from the same generators as
+the sensors of :mod:`lpvlane.road.camera` (camera frames on demand, IMU and stiffness noise for
+every step up front), so results agree to rounding (``docs/loop.md``).
+
+:func:`unsupported_reason` names what the kernel cannot run (a scheduler without a compiled
+form, a road that is not a :class:`~lpvlane.road.Road`); ``simulate`` then uses the Python loop
+and records why in ``meta["engine_note"]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from lpvlane.control.estimator import LaneStateEstimator
+from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
+from lpvlane.control.speed import AIR_DENSITY_KGPM3, SpeedPD, plan_speed
+from lpvlane.conventions import GRAVITY_MPS2
+from lpvlane.errors import ParameterError, SchedulingError, SimulationError
+from lpvlane.lpv.membership import Membership
+from lpvlane.plant import SimResult, VehiclePlant
+from lpvlane.road.camera import frame_noise, point_offsets
+from lpvlane.road.geometry import Road
+from lpvlane.sim import _loop_kernel as LK
+
+__all__ = ["simulate_compiled", "unsupported_reason"]
+
+
+def _membership_of(scheduler) -> Membership | None | str:
+    """The Membership behind a scheduler, None for a fixed gain, or a reason string."""
+    from lpvlane.synthesis.export import OnlineController
+
+    if isinstance(scheduler, FixedGainScheduler):
+        return None
+    if type(scheduler) is OnlineController:
+        coords = scheduler._coords
+        if coords is None:
+            return None
+        if type(coords) is not Membership:
+            return f"membership {type(coords).__name__} has no compiled form"
+        return coords
+    return f"scheduler {type(scheduler).__name__} has no compiled form"
+
+
+def unsupported_reason(road, lateral, settings) -> str | None:
+    """Why the compiled loop cannot run this configuration (None: it can)."""
+    if type(road) is not Road:
+        return f"road type {type(road).__name__} is not lpvlane.road.Road"
+    if type(lateral) is not ScheduledStateFeedback:
+        return f"lateral controller {type(lateral).__name__} has no compiled form"
+    mem = _membership_of(lateral.scheduler)
+    if isinstance(mem, str):
+        return mem
+    gains = np.asarray(lateral._gains)
+    if mem is None and gains.shape[0] != 1:
+        return f"a fixed-gain scheduler with {gains.shape[0]} gains"
+    if mem is not None and gains.shape[0] != mem.n_vertices:
+        return f"{gains.shape[0]} gains for {mem.n_vertices} vertices"
+    return None
+
+
+def _schedule_arrays(lateral: ScheduledStateFeedback):
+    """(kind, raise flag, tol, offset, scale, U_s, simplex t/q/v, box lo/inv/bits)."""
+    mem = _membership_of(lateral.scheduler)
+    e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
+    ebits = np.zeros((1, 1), np.int64)
+    if mem is None:
+        return (LK.MEM_FIXED, 0, 0.0, np.zeros(5), np.ones(5), np.zeros((5, 1)), e1, e2, e1,
+                e3, e3, ebits)
+    sch = lateral.scheduler
+    us = np.ascontiguousarray(sch._us, float)
+    common = (1 if mem.settings.on_outside == "raise" else 0, mem._tol,
+              np.ascontiguousarray(sch._offset, float), np.ascontiguousarray(sch._scale, float),
+              us)
+    if mem._is_box:
+        return (LK.MEM_BOX, *common, e1, e2, e1, mem._a, mem._b, mem._c)
+    return (LK.MEM_SIMPLEX, *common, mem._a, mem._b, mem._c, e3, e3, ebits)
+
+
+def _estimated_steps(profile, road_len: float, speed: float, n_steps: int, dt: float) -> int:
+    """Control steps the run will probably take (for the first allocation of log and noise)."""
+    v = np.maximum(np.asarray(profile.speed_mps, float), 1.0)
+    if speed > 0:
+        t = road_len / speed
+    else:
+        t = float(np.sum(np.diff(profile.s_m) / v[:-1])) if len(v) > 1 else 0.0
+    return int(min(n_steps, 1.2 * t / dt + 200))
+
+
+def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mps=None,
+                      cruise_profile=None, name: str = "run", log_every: int = 1) -> SimResult:
+    """The closed loop of :func:`lpvlane.sim.closed_loop.simulate` in one compiled kernel.
+
+    Same parameters, result and errors as ``simulate(..., engine="python")``.
+
+    Raises
+    ------
+    ParameterError
+        When :func:`unsupported_reason` names a reason (``simulate`` checks first).
+    SimulationError
+        As the Python loop; ``exc.result`` holds the log up to the failure.
+    """
+    from lpvlane.sim.closed_loop import LOG_COLUMNS
+
+    reason = unsupported_reason(road, lateral, settings)
+    if reason is not None:
+        raise ParameterError("engine", "compiled", f"a supported configuration ({reason})",
+                             "simulate")
+    st = settings
+    cruise = cruise_speed_mps if cruise_speed_mps is not None else st.speed_plan.cruise_speed_mps
+    plan_st = dataclasses.replace(st.speed_plan, cruise_speed_mps=cruise)
+    profile = plan_speed(road, vehicle, plan_st, cruise_mps=cruise_profile)
+    v0 = profile.speed_mps[0] if st.speed_control else cruise
+    dt = 1.0 / st.control_rate_hz
+    lk = vehicle.lookahead_m
+    cam = dataclasses.replace(st.camera, lookahead_m=lk)
+    est = LaneStateEstimator(lk, st.estimator)
+    pd_st = SpeedPD(vehicle, st.speed_pd).settings
+    lateral.reset()
+
+    plant = VehiclePlant(vehicle, tyre, dataclasses.replace(st.plant, log=False))
+    x0, y0 = road.position(0.0)
+    h0 = float(road.heading(0.0))
+    plant.reset(x_m=float(x0) - st.initial_offset_m * math.sin(h0),
+                y_m=float(y0) + st.initial_offset_m * math.cos(h0), psi_rad=h0,
+                speed_mps=float(v0))
+    n_steps = int(st.max_duration_s / dt)
+    n_sub = plant._substeps(dt)
+    lane_width = st.lane_width_m or float(getattr(road, "lane_width_m", 3.5))
+    half_free = 0.5 * (lane_width - vehicle.width_m)
+
+    prm = np.zeros(LK.N_PRM)
+    prm[LK.P_DT], prm[LK.P_LK] = dt, lk
+    prm[LK.P_S_END] = road.length_m - st.end_margin_m
+    prm[LK.P_CAM_PERIOD], prm[LK.P_CAM_LAT] = 1.0 / cam.rate_hz, cam.latency_s
+    prm[LK.P_CAM_RANGE], prm[LK.P_CAM_SCALE] = cam.detection_range_m, cam.fit_scale_m
+    prm[LK.P_IMU_BIAS] = st.imu.yaw_rate_bias_radps
+    prm[LK.P_STIFF_REL] = st.stiffness_noise_rel
+    prm[LK.P_STEER_LIM] = lateral.steer_limit_rad
+    prm[LK.P_CRUISE] = cruise
+    prm[LK.P_KP], prm[LK.P_KD], prm[LK.P_TAUF] = pd_st.kp_1ps, pd_st.kd, pd_st.derivative_filter_s
+    prm[LK.P_AMAX], prm[LK.P_DMAX] = pd_st.accel_max_mps2, pd_st.decel_max_mps2
+    prm[LK.P_MASS] = vehicle.mass_kg
+    # Same operation order as SpeedPD.resistance_n.
+    prm[LK.P_DRAGC] = 0.5 * AIR_DENSITY_KGPM3 * vehicle.drag_area_m2
+    prm[LK.P_RRC] = vehicle.rolling_resistance_coeff * vehicle.mass_kg * GRAVITY_MPS2
+    prm[LK.P_DT_PLANT], prm[LK.P_WINDOW] = st.plant.dt_s, 25.0
+
+    (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
+     bx_bits) = _schedule_arrays(lateral)
+    prm[LK.P_MEM_TOL] = tol
+    period_steps = (cam.latency_s + 1.0 / cam.rate_hz) / dt
+    nbuf = int(min(n_steps + 1, math.ceil(period_steps) + 4))
+    ip = np.zeros(LK.N_IP, np.int64)
+    ip[LK.Q_NSTEPS], ip[LK.Q_NSUB], ip[LK.Q_NBUF] = n_steps, n_sub, nbuf
+    ip[LK.Q_METHOD] = plant._method
+    ip[LK.Q_LOG_EVERY] = log_every
+    ip[LK.Q_MEMKIND], ip[LK.Q_RAISE] = kind, raise_flag
+    ip[LK.Q_CAM_NOISE] = int(cam.noise_std_m > 0.0)
+    ip[LK.Q_IMU_NOISE] = int(st.imu.yaw_rate_noise_std_radps > 0.0)
+    ip[LK.Q_STIFF_NOISE] = int(st.stiffness_noise_rel > 0.0)
+    ip[LK.Q_USE_TRUE] = int(st.use_true_state)
+    ip[LK.Q_SPEED_CONTROL] = int(st.speed_control)
+    ip[LK.Q_FF] = int(pd_st.feedforward)
+
+    ws = np.zeros(LK.N_WS)
+    wi = np.zeros(LK.N_WI, np.int64)
+    wi[LK.I_LASTK] = -1
+    # Noise streams of the sensors (lpvlane.road.camera.Imu, the loop's stiffness noise).
+    one = np.zeros(1)
+    imu_noise = (np.random.default_rng(st.imu.seed).normal(
+        0.0, st.imu.yaw_rate_noise_std_radps, n_steps) if ip[LK.Q_IMU_NOISE] else one)
+    stiff_noise = (np.random.default_rng(st.seed).standard_normal(2 * n_steps)
+                   if ip[LK.Q_STIFF_NOISE] else one)
+    offsets = point_offsets(cam)
+    noise = np.zeros((1, cam.n_points))
+    wi[LK.I_NOISE_K0] = -(2 ** 62)  # no frame noise drawn yet: the kernel asks for it
+    est_steps = _estimated_steps(profile, road.length_m, 0.0 if st.speed_control else cruise,
+                                 n_steps, dt)
+    log = np.empty((est_steps // log_every + 2, len(LOG_COLUMNS)))
+    poses = np.zeros((nbuf, 4))
+    held = np.zeros(LK.H_SIZE)
+    n_v = lateral._gains.shape[0]
+    xi = np.ones(n_v)
+    eta = np.zeros(m_us.shape[1])
+    gains = np.ascontiguousarray(lateral._gains, float)
+    outside0 = int(getattr(lateral.scheduler, "outside_count", 0))
+    geo = road.kernel_data()
+
+    wall0 = time.perf_counter()
+    while True:
+        code = LK.run_loop(
+            prm, ip, ws, wi, geo, offsets, noise, poses, held, est.state, est.hist, est.params,
+            imu_noise, stiff_noise, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
+            bx_bits, gains, xi, eta, profile.s_m, profile.speed_mps, profile.accel_mps2,
+            plant._x, plant._p, plant._c, plant._work, plant._aux, plant._dx, log)
+        if code == LK.R_NEED_NOISE:
+            k0 = int(wi[LK.I_NEED_FRAME])
+            n_fr = max(64, int((est_steps - wi[LK.I_K]) * dt * cam.rate_hz) + 8)
+            noise = np.array([frame_noise(cam, k) for k in range(k0, k0 + n_fr)])
+            wi[LK.I_NOISE_K0] = k0
+            continue
+        if code == LK.R_LOG_FULL:
+            log = np.concatenate([log, np.empty_like(log)])
+            continue
+        break
+    # Bookkeeping as the Python loop leaves it.
+    n_steps_done = int(wi[LK.I_STEPS])
+    n_out = int(wi[LK.I_OUT])
+    sch = lateral.scheduler
+    mem = _membership_of(sch)
+    if isinstance(mem, Membership):
+        mem.outside_count += n_out
+        mem.n_evaluated += int(wi[LK.I_NEVAL])
+        sch.outside_count = mem.outside_count
+        sch.calls += n_steps_done
+    lateral.stats.steps = n_steps_done
+    lateral.stats.steer_saturations = int(wi[LK.I_SAT])
+    lateral.stats.samples_outside_polytope = int(getattr(sch, "outside_count", 0)) - outside0
+    lateral.last_xi = xi.copy() if wi[LK.I_HAS_XI] else None
+    plant._t = float(ws[LK.W_TPLANT])
+    rows = log[: int(wi[LK.I_ROW])]
+    stop = {LK.R_ROAD_END: "road_end", LK.R_MAX_DURATION: "max_duration"}
+    if code in stop:
+        return _result(rows, LOG_COLUMNS, name, lateral, st, stop[code], wall0, half_free)
+    k = int(wi[LK.I_K])
+    if code == LK.R_ERR_PLANT:
+        status = int(wi[LK.I_PSTATUS])
+        msg = plant._failure_message(status, plant._work[4])
+        t_fail = float(ws[LK.W_TPLANT]) + st.plant.dt_s
+    elif code == LK.R_ERR_STEER:
+        msg = str(ParameterError("steering command", float(ws[LK.W_STEER]),
+                                 "finite (check the state estimate)"))
+        t_fail = k * dt
+    elif code == LK.R_ERR_SCHEDULING:
+        msg = str(SchedulingError(f"eta = {eta.tolist()} lies outside the {mem.kind} "
+                                  f"polytope (tolerance {mem._tol:g})"))
+        t_fail = k * dt
+    else:  # pragma: no cover - all codes are handled above
+        raise AssertionError(f"compiled loop returned code {code}")
+    result = _result(rows, LOG_COLUMNS, name, lateral, st, "error: " + msg, wall0, half_free)
+    raise SimulationError(f"run '{name}' stopped: {msg}", t_fail, result)
+
+
+def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free) -> SimResult:
+    cols = {c: rows[:, i].copy() for i, c in enumerate(columns)}
+    meta = {
+        "name": name,
+        "design": lateral.design,
+        "stop_reason": stop_reason,
+        "wall_s": time.perf_counter() - wall0,
+        "samples_outside_polytope": lateral.stats.samples_outside_polytope,
+        "steer_saturations": lateral.stats.steer_saturations,
+        "control_steps": lateral.stats.steps,
+        "speed_control": st.speed_control,
+        "lane_free_half_width_m": half_free,
+        "engine": "compiled",
+    }
+    return SimResult(cols, meta)
+
