@@ -85,8 +85,3 @@ def j_reduced(j_reduction, j_lpv, j_vehicle, j_theta, j_dir):
     d, ctrl = make_controller("lpv-reduced", rd, j_lpv, j_vehicle, j_theta,
                               j_dir / f"reduced-{rd['polytope']['type']}.json")
     return red, rd, d, ctrl
-
-
-def random_state(rng: np.random.Generator) -> np.ndarray:
-    """A plausible error state [e_yL, de_y, e_psi, r]."""
-    return rng.normal(0.0, [0.3, 0.2, 0.02, 0.03])

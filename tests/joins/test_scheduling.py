@@ -7,21 +7,22 @@ membership (the Reduction the design was made from), in the design's vertex orde
 
 from __future__ import annotations
 
+import importlib
+import json
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import importlib
-import json
-
-from conftest import random_state
-from lpvlane.synthesis import SynthesisSettings, certify, controller_dict
-design_module = importlib.import_module("lpvlane.synthesis.design")
-from lpvlane.synthesis.export import OnlineController
+from join_helpers import random_state
 from lpvlane.control.lateral import ScheduledStateFeedback, lateral_controller
 from lpvlane.lpv import Membership
 from lpvlane.lpv.polytope import polytope_from_vertices
+from lpvlane.synthesis import SynthesisSettings, certify, controller_dict
+from lpvlane.synthesis.export import OnlineController
+
+design_module = importlib.import_module("lpvlane.synthesis.design")  # the module, not design()
 
 PROP = settings(max_examples=40, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])
