@@ -8,13 +8,11 @@ reduction.json (and optionally the three figures).
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from lpvlane.errors import ConfigError
 from lpvlane.lpv.io import write_reduction
 from lpvlane.lpv.reduction import Reduction, build_reduction
 
@@ -30,21 +28,14 @@ class ReduceResult:
 
 
 def load_theta_npz(path: str | Path) -> tuple[np.ndarray, np.ndarray | None, dict]:
-    """(theta (N, l), t_s or None, meta dict) from a theta.npz file."""
-    p = Path(path)
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            if "theta" not in z.files:
-                raise ConfigError(f"{p}: no array 'theta' (found {z.files})")
-            theta = np.asarray(z["theta"], float)
-            t_s = np.asarray(z["t_s"], float) if "t_s" in z.files else None
-            meta_raw = z["meta"] if "meta" in z.files else None
-            meta = json.loads(str(meta_raw[()])) if meta_raw is not None else {}
-    except FileNotFoundError:
-        raise ConfigError(f"theta file not found: {p}") from None
-    except (ValueError, OSError) as exc:
-        raise ConfigError(f"{p}: cannot read theta data: {exc}") from None
-    return theta, t_s, meta
+    """(theta (N, l), t_s or None, meta dict) from a theta.npz file.
+
+    One reader for every stage (:func:`lpvlane.lpv.io.read_theta_npz`): a truncated archive,
+    pickled arrays, wrong shapes or non-finite samples give one line naming the file.
+    """
+    from lpvlane.lpv.io import read_theta_npz
+
+    return read_theta_npz(path)
 
 
 def summary_text(s: dict) -> str:

@@ -107,6 +107,15 @@ def _write_design(name: str, job: dict, out: Path) -> None:
         write_controller_json(job["controller"], out / "controllers" / f"{name}.json")
 
 
+def _fail_if_infeasible(designs: dict[str, dict]) -> None:
+    """A design without a solution ends the run (non-zero exit; nothing is swapped in)."""
+    for name, job in designs.items():
+        if not job["ok"]:
+            raise InfeasibleError(f"design {DESIGNS[name]} is infeasible with the common "
+                                  f"synthesis settings ({job['error']}); the run stops and "
+                                  "its output folder is left unchanged", job.get("diagnosis"))
+
+
 def _record_design(name, job, synthesis, notes, prog, log) -> None:
     if job["ok"]:
         synthesis[name] = dict(job["summary"], wall_s=job["wall_s"])
@@ -253,6 +262,7 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             _write_design(name, designs[name], out)
             t_design += time.perf_counter() - t0
             _record_design(name, designs[name], synthesis, notes, prog, log)
+            _fail_if_infeasible(designs)
         t0 = time.perf_counter()
         for run_name, design_name, speed_control in RUNS:
             if design_name in designs:
@@ -265,6 +275,7 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             _write_design(name, designs[name], out)
             t_design += time.perf_counter() - t0
             _record_design(name, designs[name], synthesis, notes, prog, log)
+            _fail_if_infeasible(designs)
             t0 = time.perf_counter()
             for run_name, design_name, speed_control in RUNS:
                 if design_name == name:
@@ -278,13 +289,6 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
                 for proc in list(getattr(pool, "_processes", {}).values()):
                     proc.kill()
             pool.shutdown(wait=finished, cancel_futures=True)
-    failed = [DESIGNS[n] for n, job in designs.items() if not job["ok"]]
-    if failed:
-        first = next(job["error"] for job in designs.values() if not job["ok"])
-        raise InfeasibleError(f"design(s) {', '.join(failed)} infeasible with the common "
-                              f"synthesis settings ({first}); no results written",
-                              {n: designs[n].get("diagnosis") for n in designs
-                               if not designs[n]["ok"]})
     timings["design_s"] = t_design  # main-process time spent designing or waiting for a design
     timings["simulate_s"] = t_sim
     results_runs = {name: results_runs[name] for name, _, _ in RUNS if name in results_runs}

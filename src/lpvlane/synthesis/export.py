@@ -121,21 +121,18 @@ def write_controller_json(data: dict, path: str | Path) -> Path:
 
 def read_controller_json(path_or_dict: str | Path | dict) -> dict:
     """Read and check the schema tag and the required keys."""
+    from lpvlane.synthesis.controller_schema import check_controller_dict
+    from lpvlane.validation import read_json
+
     if isinstance(path_or_dict, dict):
-        data = path_or_dict
+        data, ctx = path_or_dict, "controller"
     else:
-        try:
-            data = json.loads(Path(path_or_dict).read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"cannot read controller file {path_or_dict}: {exc}") from None
+        data, ctx = read_json(path_or_dict, "controller", allow_nan=True), str(path_or_dict)
     if data.get("schema") != SCHEMA:
-        raise ConfigError(f"controller schema {data.get('schema')!r}, expected {SCHEMA!r}")
-    required = ("design", "vehicle", "state_order", "polytope", "vertex_models", "gains", "P",
-                "tau", "alpha", "gamma", "certificate")
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise ConfigError(f"controller file lacks key(s) {missing}")
-    return data
+        raise ConfigError(f"{ctx}: schema = {data.get('schema')!r:.60}; allowed: {SCHEMA!r} "
+                          "(a file written by `lpvlane design`)")
+    # keys, types, shapes, finite numbers (one line naming the key)
+    return check_controller_dict(data, ctx)
 
 
 def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,
