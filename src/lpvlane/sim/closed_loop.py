@@ -1,8 +1,33 @@
-"""The closed loop: plant + lane camera + IMU + estimator + lateral and speed controllers.
+"""The closed loop: plant + lane camera + IMU + estimators + lateral and speed controllers.
 
 Composed do-mpc style from separate objects; :func:`simulate` wires them for one run on one road
 and returns THE result type of lpvlane, :class:`lpvlane.plant.SimResult`, with the plant readout
 plus the true lane errors, estimates, commands, scheduling vector and counters.
+
+This Python loop is the reference ("oracle") of the compiled loop in :mod:`lpvlane.sim.compiled`;
+the estimator and feed-forward math lives in numba kernels both loops call
+(:mod:`lpvlane.control.estimator`, :mod:`lpvlane.control.stiffness`,
+:mod:`lpvlane.control.feedforward`).
+
+One control step
+----------------
+1. lane camera frame (delayed by the camera's TRUE latency), IMU yaw rate;
+2. lane-state estimate, with latency compensation for the ASSUMED latency;
+3. axle-stiffness estimate from yaw rate, a_y, measured road-wheel angle, V_x and the lane
+   estimate (always run, so every run reports its estimation error);
+4. scheduling vector ``theta = [V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]`` from the estimate
+   (``scheduling = "estimated"``) or from the plant's true axle stiffness (``"true"``, with
+   the optional ``stiffness_noise_rel``);
+5. steering ``delta = K(theta) (x - x_ss) + delta_ss`` with the curvature feed-forward's
+   reference (``x_ss = 0``, ``delta_ss = 0`` when ``feedforward`` is off), clipped;
+6. speed command; stops: road end, ``lane_bound_m`` (stop reason ``lane_bound``), duration;
+   no new camera frame for ``camera_timeout_s`` is an error.
+
+Log columns (:data:`LOG_COLUMNS`): ``theta1..theta5`` are the plant's TRUE scheduling vector
+(noise-free; data collection reads them); the controller's are ``cf_sched_nprad``,
+``cr_sched_nprad`` (with ``vx_mps``); ``cf_est_nprad``, ``cr_est_nprad`` the estimator's output;
+``steer_ff_rad`` the feed-forward part ``delta_ss - K x_ss`` of the command and
+``kappa_ff_1pm`` the previewed camera curvature it used.
 """
 
 from __future__ import annotations
@@ -14,13 +39,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lpvlane.control.estimator import EstimatorSettings, LaneStateEstimator
+from lpvlane.control.estimator import LS_INIT, EstimatorSettings, LaneStateEstimator
+from lpvlane.control.feedforward import CurvatureFeedforward, FeedforwardSettings
 from lpvlane.control.lateral import ScheduledStateFeedback
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
+from lpvlane.control.stiffness import StiffnessEstimator, StiffnessSettings, nominal_axle_stiffness
 from lpvlane.errors import LpvlaneError, ParameterError, SimulationError
 from lpvlane.plant import PlantSettings, SimResult, VehiclePlant
 from lpvlane.road.camera import CameraSettings, Imu, ImuSettings, LaneCamera
-from lpvlane.validation import check_range
+from lpvlane.validation import check_choice, check_range
+from lpvlane.vehicle.lateral import lane_keeping_lpv
 from lpvlane.vehicle.params import VehicleParams
 from lpvlane.vehicle.tyre import TyreParams
 
@@ -36,7 +64,22 @@ class ClosedLoopSettings:
     imu : yaw-rate gyro noise and bias.
     estimator : alpha-beta gains of the lane-state estimator.
     use_true_state : feed the controller the exact error state instead of the estimate.
-    stiffness_noise_rel : relative std of the noise on the measured axle stiffness, [0, 0.5].
+    scheduling : ``"estimated"`` (default; axle stiffness from :mod:`lpvlane.control.stiffness`)
+        or ``"true"`` (the plant's own axle stiffness, as the paper took it from CarSim).
+    stiffness : tuning of the stiffness estimator.
+    stiffness_noise_rel : relative std of the noise on the true axle stiffness, [0, 0.5]
+        (``scheduling = "true"`` only).
+    feedforward : curvature feed-forward from the camera (default on; the paper's reproduction
+        turns it off).
+    feedforward_tuning : preview of the feed-forward curvature.
+    latency_compensation : propagate delayed camera frames to the current time (default on; it
+        acts only when the assumed latency is > 0).
+    assumed_latency_s : latency the estimator assumes [s], [0, 1], or None for the camera's
+        true ``latency_s``.
+    lane_bound_m : stop the run (stop reason ``lane_bound``) when the CG is farther than this
+        from the lane centre [m], (0, 100]; default 5 m (off the road).
+    camera_timeout_s : no new camera frame for longer than this [s] is an error, (0, 60];
+        the first frame is due at the camera latency.
     speed_control : follow the roll-limited profile (True) or hold ``cruise_speed_mps``.
     speed_plan : settings of the roll-limited profile (its cruise speed is the cap).
     speed_pd : PD speed controller.
@@ -54,7 +97,15 @@ class ClosedLoopSettings:
     imu: ImuSettings = field(default_factory=ImuSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     use_true_state: bool = False
+    scheduling: str = "estimated"
+    stiffness: StiffnessSettings = field(default_factory=StiffnessSettings)
     stiffness_noise_rel: float = 0.0
+    feedforward: bool = True
+    feedforward_tuning: FeedforwardSettings = field(default_factory=FeedforwardSettings)
+    latency_compensation: bool = True
+    assumed_latency_s: float | None = None
+    lane_bound_m: float = 5.0
+    camera_timeout_s: float = 1.0
     speed_control: bool = True
     speed_plan: SpeedPlanSettings = field(default_factory=SpeedPlanSettings)
     speed_pd: SpeedPDSettings = field(default_factory=SpeedPDSettings)
@@ -74,11 +125,29 @@ class ClosedLoopSettings:
             check_range("lane_width_m", self.lane_width_m, 2.5, 5.0, context=c)
         check_range("max_duration_s", self.max_duration_s, 0.0, 3600.0, low_open=True, context=c)
         check_range("end_margin_m", self.end_margin_m, 0.0, 200.0, context=c)
+        check_choice("scheduling", self.scheduling, SCHEDULING_MODES, context=c)
+        for nm in ("use_true_state", "feedforward", "latency_compensation", "speed_control"):
+            if not isinstance(getattr(self, nm), bool):
+                raise ParameterError(nm, getattr(self, nm), "true or false", c)
+        if self.assumed_latency_s is not None:
+            check_range("assumed_latency_s", self.assumed_latency_s, 0.0, 1.0, context=c)
+        check_range("lane_bound_m", self.lane_bound_m, 0.0, 100.0, low_open=True, context=c)
+        check_range("camera_timeout_s", self.camera_timeout_s, 0.0, 60.0, low_open=True,
+                    context=c)
+        if 1.0 / self.camera.rate_hz > self.camera_timeout_s:
+            raise ParameterError("camera.rate_hz", self.camera.rate_hz,
+                                 f">= {1.0 / self.camera_timeout_s:g} Hz (one frame at least "
+                                 f"every camera_timeout_s = {self.camera_timeout_s:g} s)", c)
         ratio = 1.0 / (self.control_rate_hz * self.plant.dt_s)
         if abs(ratio - round(ratio)) > 1e-6:
             raise ParameterError("control_rate_hz", self.control_rate_hz,
                                  f"a divisor of the plant rate {1.0 / self.plant.dt_s:g} Hz", c)
 
+
+#: Allowed values of ``ClosedLoopSettings.scheduling``.
+SCHEDULING_MODES: tuple[str, ...] = ("estimated", "true")
+#: Allowed values of ``simulate(..., engine=)``.
+ENGINES: tuple[str, ...] = ("auto", "compiled", "python")
 
 _SCALARS = ("t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "ax_mps2",
             "ay_mps2", "roll_rad", "roll_rate_radps", "steer_rad", "steer_rate_radps",
@@ -92,7 +161,8 @@ _WHEEL_COLUMNS = tuple(f"{q}_{w}{u}" for w in _WHEELS
 LOG_COLUMNS: tuple[str, ...] = _SCALARS + _WHEEL_COLUMNS + (
     "s_m", "e_y_m", "e_psi_rad", "e_yL_m", "e_psiL_rad", "kappa_road_1pm", "e_yL_est_m",
     "de_y_est_mps", "e_psi_est_rad", "de_y_mps", "steer_cmd_rad", "fx_cmd_n", "speed_des_mps",
-    "theta1", "theta2", "theta3", "theta4", "theta5", "xi_min")
+    "theta1", "theta2", "theta3", "theta4", "theta5", "xi_min", "cf_sched_nprad",
+    "cr_sched_nprad", "cf_est_nprad", "cr_est_nprad", "steer_ff_rad", "kappa_ff_1pm")
 
 
 def _readout_values(ro) -> list[float]:
@@ -122,6 +192,7 @@ def simulate(
     cruise_profile=None,
     name: str = "run",
     log_every: int = 1,
+    engine: str = "auto",
 ) -> SimResult:
     """Run one closed loop on ``road`` from its start until ``end_margin_m`` before its end.
 
@@ -135,13 +206,32 @@ def simulate(
     cruise_profile : optional function s -> cruise cap [m/s] (data collection).
     name : run name stored in the result's meta.
     log_every : log one control step in this many.
+    engine : ``"auto"`` (the compiled loop of :mod:`lpvlane.sim.compiled` when it supports the
+        configuration, else this Python loop, with the reason in ``meta["engine_note"]``),
+        ``"compiled"`` (an unsupported configuration is an error) or ``"python"`` (this loop,
+        the reference the compiled one is tested against).
 
     Raises
     ------
     SimulationError
-        When the plant stops (non-finite input, speed below minimum, divergence) or the car
-        leaves the road's projection window; ``exc.result`` holds the log up to that point.
+        When the plant stops (non-finite input, speed below minimum, divergence), the car
+        leaves the road's projection window or no camera frame arrives for
+        ``camera_timeout_s``; ``exc.result`` holds the log up to that point.
     """
+    check_choice("engine", engine, ENGINES, context="simulate")
+    engine_note = None
+    if engine != "python":
+        from lpvlane.sim.compiled import simulate_compiled, unsupported_reason
+
+        engine_note = unsupported_reason(road, lateral, settings)
+        if engine_note is None:
+            return simulate_compiled(vehicle, tyre, road, lateral, settings,
+                                     cruise_speed_mps=cruise_speed_mps,
+                                     cruise_profile=cruise_profile, name=name,
+                                     log_every=log_every)
+        if engine == "compiled":
+            raise ParameterError("engine", engine, f"a supported configuration ({engine_note})",
+                                 "simulate")
     st = settings
     cruise = cruise_speed_mps if cruise_speed_mps is not None else st.speed_plan.cruise_speed_mps
     plan_st = dataclasses.replace(st.speed_plan, cruise_speed_mps=cruise)
@@ -153,7 +243,21 @@ def simulate(
     cam_st = dataclasses.replace(st.camera, lookahead_m=lk)
     camera = LaneCamera(cam_st, road)
     imu = Imu(st.imu)
-    est = LaneStateEstimator(lk, st.estimator)
+    tau_a = assumed_latency_s(st)
+    est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
+    cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
+    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness)
+    ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a)
+          if st.feedforward else None)
+    steer_limit = float(lateral.steer_limit_rad)
+    gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
+    ff_saturations = 0
+    x_ss = np.zeros(4)
+    d_ss = 0.0
+    kappa_ff = 0.0
+    estimated = st.scheduling == "estimated"
+    t_frame = st.camera.latency_s  # the first frame is due then
+    last_frame_time = math.nan
     pd = SpeedPD(vehicle, st.speed_pd)
     lateral.reset()
     rng = np.random.default_rng(st.seed)
@@ -182,21 +286,51 @@ def simulate(
             if pr.s_m >= s_end:
                 stop_reason = "road_end"
                 break
+            if abs(pr.lateral_m) > st.lane_bound_m:
+                stop_reason = "lane_bound"
+                break
             e_yl_true, e_psil_true = _lookahead_truth(road, ro.x_m, ro.y_m, ro.psi_rad, lk, pr.s_m)
             frame = camera.measure(t, (ro.x_m, ro.y_m, ro.psi_rad), s_hint_m=pr.s_m)
+            if frame.valid and frame.time_s != last_frame_time:
+                last_frame_time = frame.time_s
+                t_frame = t
+            elif t - t_frame > st.camera_timeout_s:
+                raise SimulationError(
+                    f"no camera frame for {t - t_frame:.3g} s (camera_timeout_s = "
+                    f"{st.camera_timeout_s:g} s; camera rate_hz = {st.camera.rate_hz:g}, "
+                    f"latency_s = {st.camera.latency_s:g})", t)
             r_meas = imu.measure(ro.yaw_rate_radps)
-            x_hat = est.update(t, dt, frame, r_meas, ro.vx_mps)
+            vx = ro.vx_mps  # > min_speed_mps > 0, guaranteed by the plant
+            x_hat = est.update(t, dt, frame, r_meas, vx)
             de_y_true = ro.vy_mps * math.cos(pr.heading_error_rad) + ro.vx_mps * math.sin(pr.heading_error_rad)
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
 
-            cf, cr = ro.cf_axle_nprad, ro.cr_axle_nprad
-            if st.stiffness_noise_rel > 0.0:
-                cf *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
-                cr *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
-            vx = ro.vx_mps  # > min_speed_mps > 0, guaranteed by the plant
+            cf_est, cr_est = stiff.update(dt, r_meas, ro.ay_mps2, ro.steer_rad, vx,
+                                          float(x_hat[1]), float(x_hat[2]),
+                                          est.state[LS_INIT] > 0.5)
+            cf_true, cr_true = ro.cf_axle_nprad, ro.cr_axle_nprad
+            if estimated:
+                cf, cr = cf_est, cr_est
+            else:
+                cf, cr = cf_true, cr_true
+                if st.stiffness_noise_rel > 0.0:
+                    cf *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
+                    cr *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
-            steer = lateral.steer(x_ctrl, theta)
+            if ff is not None:
+                kappa_ff = ff.preview_curvature(frame, vx)
+                x_ss, d_ss = ff.reference(theta, kappa_ff)
+            steer = lateral.steer(x_ctrl - x_ss, theta)
+            if ff is not None:
+                steer_fb = steer
+                steer = steer_fb + d_ss
+                if abs(steer) > steer_limit:
+                    ff_saturations += 1
+                    steer = math.copysign(steer_limit, steer)
+                steer_ff = d_ss - float(lateral.last_xi @ gains @ x_ss)
+            else:
+                steer_ff = 0.0
 
             if st.speed_control:
                 v_des, a_des = profile.at(pr.s_m)
@@ -209,17 +343,45 @@ def simulate(
                 rows.append(_readout_values(ro) + [
                     pr.s_m, pr.lateral_m, pr.heading_error_rad, e_yl_true, e_psil_true,
                     pr.curvature, float(x_hat[0]), float(x_hat[1]), float(x_hat[2]), de_y_true,
-                    steer, fx, v_des, *theta.tolist(),
-                    float(np.min(xi)) if xi is not None else 1.0])
+                    steer, fx, v_des, vx, cf_true, cf_true / vx, cr_true, cr_true / vx,
+                    float(np.min(xi)) if xi is not None else 1.0, cf, cr, cf_est, cr_est,
+                    steer_ff, kappa_ff])
             ro = plant.step(steer, fx, dt)
     except LpvlaneError as exc:  # the plant's SimulationError, or a controller/sensor error
         t_fail = exc.time_s if isinstance(exc, SimulationError) else k * dt
-        result = _finish(rows, name, lateral, st, "error: " + str(exc), wall0, half_free)
+        extra = _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note)
+        result = _finish(rows, name, lateral, st, "error: " + str(exc), wall0, half_free, extra)
         raise SimulationError(f"run '{name}' stopped: {exc}", t_fail, result) from exc
-    return _finish(rows, name, lateral, st, stop_reason, wall0, half_free)
+    extra = _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note)
+    return _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra)
 
 
-def _finish(rows, name, lateral, st, stop_reason, wall0, half_free) -> SimResult:
+def assumed_latency_s(st: ClosedLoopSettings) -> float:
+    """Latency the lane estimator compensates [s]: 0 without compensation, else the assumed
+    latency (default: the camera's true latency)."""
+    if not st.latency_compensation:
+        return 0.0
+    return float(st.camera.latency_s if st.assumed_latency_s is None else st.assumed_latency_s)
+
+
+def _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note) -> dict:
+    note = {"engine_note": engine_note} if engine_note else {}
+    return {
+        "scheduling": st.scheduling,
+        "feedforward": st.feedforward,
+        "assumed_latency_s": tau_a,
+        "camera_latency_s": st.camera.latency_s,
+        "stiffness_nominal_nprad": [cf_nom, cr_nom],
+        "stiffness_updates": stiff.updates,
+        "stiffness_fallbacks": stiff.fallbacks,
+        "stiffness_bound_hits": stiff.bound_hits,
+        "feedforward_singular": ff.singular if ff is not None else 0,
+        "steer_ff_saturations": ff_saturations,
+        **note,
+    }
+
+
+def _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra) -> SimResult:
     data = np.asarray(rows, float).reshape(len(rows), len(LOG_COLUMNS))
     cols = {k: data[:, i].copy() for i, k in enumerate(LOG_COLUMNS)}
     meta = {
@@ -232,5 +394,7 @@ def _finish(rows, name, lateral, st, stop_reason, wall0, half_free) -> SimResult
         "control_steps": lateral.stats.steps,
         "speed_control": st.speed_control,
         "lane_free_half_width_m": half_free,
+        **extra,
+        "engine": "python",
     }
     return SimResult(cols, meta)

@@ -1,0 +1,209 @@
+"""Steering feed-forward from the camera's fitted curvature, consistent with the LPV design.
+
+On a bend of constant curvature ``kappa`` the scheduled model of :mod:`lpvlane.vehicle.lateral`
+(``x' = A(theta) x + B(theta) delta + B_phi(theta) varphi`` with
+``varphi = [V_x kappa, e_psiL - e_psi = -L kappa]``) has, for every steering angle, one
+equilibrium. The feed-forward chooses the equilibrium with zero CG offset ``e_y = 0``. On a bend
+the look-ahead point ``CG + L (cos psi, sin psi)`` lies off the lane by the chord term as well,
+``e_yL = e_y + L e_psi - (L^2 / 2) kappa`` (linear in kappa; the point straight ahead is outside
+a bend; 0.6 m for L = 10 m on R = 80 m), which the camera measures and the model's plain output
+``e_y = e_yL - L e_psi`` omits. ``A`` does not depend on ``e_yL``, so the five linear equations
+
+    A x_ss + B delta_ss = -B_phi varphi,      [1, 0, -L, 0] x_ss = -(L^2 / 2) kappa
+
+give ``x_ss = kappa * x1`` and ``delta_ss = kappa * d1`` (linear in kappa). The closed loop then
+steers
+
+    delta = K(theta) (x - x_ss) + delta_ss  =  K(theta) x + delta_ff,
+    delta_ff = delta_ss - K(theta) x_ss,
+
+whose steady state on the bend is exactly that equilibrium (``e_y = 0``) for ANY gain K and
+scheduling point theta: the feed-forward is derived from the same affine LPV model as the
+design, so it adds no second model. ``kappa`` is the camera's curvature at a preview distance
+``V_x (latency + preview_s)`` ahead of the capture point (the fitted cubic, see
+:mod:`lpvlane.road.camera`), which anticipates the steering lag.
+
+Numba kernels (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
+-------------------------------------------------------------------------
+* ``feedforward_reference(coef, theta, kappa_1pm, lookahead_m, out) -> bool``: writes ``out``
+  (5,) = ``[x_ss (4), delta_ss]`` for curvature ``kappa_1pm``; returns False (and zeros) if the
+  equilibrium system is singular. ``coef`` (LPV_COEF_SIZE = 168,) is the affine model packed by
+  :func:`pack_lpv`: ``[A0 (4x4), A (5x4x4), B0 (4), B (5x4), E0 (4x2), E (5x4x2)]`` row-major;
+  ``theta`` (5,) = ``[V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]``.
+* ``curvature_at(c0, c1, c2, c3, x_m) -> float``: curvature of the camera cubic at body x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from lpvlane.errors import ParameterError
+from lpvlane.validation import check_range
+from lpvlane.vehicle.lateral import AffineLPV
+
+LPV_N, LPV_L = 4, 5
+LPV_COEF_SIZE = 16 + 80 + 4 + 20 + 8 + 40
+
+
+@dataclass(frozen=True)
+class FeedforwardSettings:
+    """Curvature feed-forward.
+
+    Attributes
+    ----------
+    preview_s : extra preview time of the curvature [s], [0, 2] (the curvature is read
+        ``V_x (assumed latency + preview_s)`` ahead of the camera's capture point).
+    max_preview_m : cap of the preview distance [m], [0, 100] (inside the camera's view).
+    """
+
+    preview_s: float = 0.3
+    max_preview_m: float = 30.0
+
+    def __post_init__(self) -> None:
+        check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
+        check_range("max_preview_m", self.max_preview_m, 0.0, 100.0, context="FeedforwardSettings")
+
+
+def pack_lpv(lpv: AffineLPV) -> np.ndarray:
+    """Flat float64 vector of the affine lane-keeping model (layout in the module docstring)."""
+    if lpv.A0.shape != (LPV_N, LPV_N) or lpv.A.shape != (LPV_L, LPV_N, LPV_N) \
+            or lpv.B.shape != (LPV_L, LPV_N, 1) or lpv.E.shape != (LPV_L, LPV_N, 2):
+        raise ParameterError("lpv model shapes", (lpv.A0.shape, lpv.A.shape),
+                             "the 4-state, 5-parameter lane-keeping model")
+    parts = [lpv.A0, lpv.A, lpv.B0, lpv.B, lpv.E0, lpv.E]
+    return np.concatenate([np.asarray(p, float).ravel() for p in parts])
+
+
+@numba.njit(cache=True)
+def curvature_at(c0: float, c1: float, c2: float, c3: float, x_m: float) -> float:
+    """Curvature [1/m] of ``y = c0 + c1 x + c2 x^2 + c3 x^3`` at body x (positive left)."""
+    yp = c1 + x_m * (2.0 * c2 + 3.0 * c3 * x_m)
+    ypp = 2.0 * c2 + 6.0 * c3 * x_m
+    return ypp / (1.0 + yp * yp) ** 1.5
+
+
+@numba.njit(cache=True)
+def _solve_inplace(m: np.ndarray, b: np.ndarray) -> bool:
+    """Gaussian elimination with partial pivoting; ``b`` becomes the solution."""
+    n = b.shape[0]
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(m[i, j]))
+    if not scale > 0.0:
+        return False
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(m[i, c]) > abs(m[p, c]):
+                p = i
+        if not abs(m[p, c]) > 1e-12 * scale:
+            return False
+        if p != c:
+            for j in range(n):
+                t = m[c, j]
+                m[c, j] = m[p, j]
+                m[p, j] = t
+            t = b[c]
+            b[c] = b[p]
+            b[p] = t
+        for i in range(c + 1, n):
+            f = m[i, c] / m[c, c]
+            for j in range(c, n):
+                m[i, j] -= f * m[c, j]
+            b[i] -= f * b[c]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= m[i, j] * b[j]
+        b[i] = s / m[i, i]
+    return True
+
+
+@numba.njit(cache=True)
+def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
+                          lookahead_m: float, out: np.ndarray) -> bool:
+    """Equilibrium ``[x_ss, delta_ss]`` with zero CG offset on curvature ``kappa_1pm``."""
+    n = LPV_N
+    m = np.zeros((n + 1, n + 1))
+    rhs = np.zeros(n + 1)
+    o_a = 16
+    o_b0 = o_a + 80
+    o_b = o_b0 + 4
+    o_e0 = o_b + 20
+    o_e = o_e0 + 8
+    vx = theta[0]
+    phi0 = vx * kappa_1pm
+    phi1 = -lookahead_m * kappa_1pm
+    for i in range(n):
+        for j in range(n):
+            v = coef[i * n + j]
+            for p in range(LPV_L):
+                v += theta[p] * coef[o_a + p * 16 + i * n + j]
+            m[i, j] = v
+        bv = coef[o_b0 + i]
+        e0 = coef[o_e0 + i * 2]
+        e1 = coef[o_e0 + i * 2 + 1]
+        for p in range(LPV_L):
+            bv += theta[p] * coef[o_b + p * 4 + i]
+            e0 += theta[p] * coef[o_e + p * 8 + i * 2]
+            e1 += theta[p] * coef[o_e + p * 8 + i * 2 + 1]
+        m[i, n] = bv
+        rhs[i] = -(e0 * phi0 + e1 * phi1)
+    m[n, 0] = 1.0
+    m[n, 2] = -lookahead_m
+    rhs[n] = -0.5 * lookahead_m * lookahead_m * kappa_1pm
+    ok = _solve_inplace(m, rhs)
+    for i in range(n + 1):
+        out[i] = rhs[i] if ok else 0.0
+    if ok:
+        for i in range(n + 1):
+            if not math.isfinite(out[i]):
+                ok = False
+        if not ok:
+            for i in range(n + 1):
+                out[i] = 0.0
+    return ok
+
+
+class CurvatureFeedforward:
+    """Python wrapper: reference state and steering from a camera frame (one per run).
+
+    Parameters
+    ----------
+    lpv : the affine lane-keeping model (``lane_keeping_lpv(vehicle)``).
+    lookahead_m : look-ahead distance L [m].
+    settings : FeedforwardSettings.
+    latency_s : assumed camera latency [s] (the frame is that old).
+    """
+
+    def __init__(self, lpv: AffineLPV, lookahead_m: float,
+                 settings: FeedforwardSettings = FeedforwardSettings(),
+                 latency_s: float = 0.0) -> None:
+        self.coef = pack_lpv(lpv)
+        self.lookahead_m = float(lookahead_m)
+        self.settings = settings
+        self.latency_s = check_range("latency_s", latency_s, 0.0, 1.0, context="feed-forward")
+        self.singular = 0
+        self._out = np.zeros(LPV_N + 1)
+
+    def preview_curvature(self, frame, speed_mps: float) -> float:
+        """Curvature [1/m] at the preview point of ``frame`` (0 without a valid frame)."""
+        if frame is None or not frame.valid:
+            return 0.0
+        st = self.settings
+        x = min(speed_mps * (self.latency_s + st.preview_s), st.max_preview_m)
+        c = frame.coefficients
+        return float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x))
+
+    def reference(self, theta: np.ndarray, kappa_1pm: float) -> tuple[np.ndarray, float]:
+        """(x_ss (4,), delta_ss [rad]) for curvature ``kappa_1pm`` at ``theta``."""
+        ok = feedforward_reference(self.coef, np.asarray(theta, float), float(kappa_1pm),
+                                   self.lookahead_m, self._out)
+        if not ok:
+            self.singular += 1
+        return self._out[:LPV_N].copy(), float(self._out[LPV_N])
