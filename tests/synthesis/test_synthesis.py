@@ -42,10 +42,46 @@ def test_online_controller_uses_lpv_membership_for_simplex_and_box():
     """The loader's xi(theta) is lpv's exact membership: eta = V xi inside, projection outside."""
     from lpvlane.lpv.polytope import Box, polytope_from_vertices
 
+    from lpvlane.synthesis.export import OnlineController
+
+    rng = np.random.default_rng(5)
+    us, _ = np.linalg.qr(rng.normal(size=(5, 2)))      # orthonormal U_s (l = 5, m = 2)
+    offset, scale = rng.normal(size=5) * 10, rng.uniform(0.5, 2.0, 5)
+
+    def theta_of(eta):                                # N^-1(U_s eta)
+        return offset + scale * (us @ np.asarray(eta, float))
+
+    def controller(vertices_eta):
+        n = len(vertices_eta)
+        return OnlineController({
+            "design": "lpv-reduced", "gains": rng.normal(size=(n, 1, 4)).tolist(),
+            "normalization": {"method": "minmax", "offset": offset.tolist(),
+                              "scale": scale.tolist()},
+            "U_s": us.tolist(), "polytope": {"vertices_eta": np.asarray(vertices_eta).tolist()}})
+
+    # simplex (0,0), (1,0), (0,1): barycentric coordinates [1 - a - b, a, b]
     v = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     assert polytope_from_vertices(v).kind != "box"
-    box = Box(np.zeros(3), np.array([1.0, 2.0, 3.0]))
+    c = controller(v)
+    np.testing.assert_allclose(c.xi(theta_of([0.2, 0.3])), [0.5, 0.2, 0.3], atol=1e-12)
+    np.testing.assert_allclose(c.gain(theta_of([0.2, 0.3])),
+                               0.5 * c.gains[0] + 0.2 * c.gains[1] + 0.3 * c.gains[2], rtol=1e-12)
+    assert c.outside_count == 0
+    # outside: Euclidean projection of (1, 1) onto the face x + y = 1 is (0.5, 0.5)
+    np.testing.assert_allclose(c.xi(theta_of([1.0, 1.0])), [0.0, 0.5, 0.5], atol=1e-12)
+    assert c.outside_count == 1
+    # box [0, 1] x [0, 2]: multilinear coordinates in lpv order (bit i -> upper bound of axis i)
+    box = Box(np.zeros(2), np.array([1.0, 2.0]))
     assert isinstance(polytope_from_vertices(box.vertices), Box)
+    c = controller(box.vertices)
+    u1, u2 = 0.25, 1.5 / 2.0
+    np.testing.assert_allclose(c.xi(theta_of([0.25, 1.5])),
+                               [(1 - u1) * (1 - u2), u1 * (1 - u2), (1 - u1) * u2, u1 * u2],
+                               atol=1e-12)
+    np.testing.assert_allclose(c.xi(theta_of([3.0, -1.0])), [0, 1, 0, 0], atol=1e-12)  # clipped
+    assert c.outside_count == 1
+    batch = np.array([theta_of([0.25, 1.5]), theta_of([0.5, 0.5])])
+    np.testing.assert_allclose(c.xi(batch)[0], c.xi(batch[0]), atol=1e-14)
     with pytest.raises(ParameterError):
         polytope_from_vertices(box.vertices[::-1])
 

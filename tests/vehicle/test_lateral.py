@@ -105,6 +105,34 @@ def test_substitute_is_exact():
         np.testing.assert_allclose(m1, m2, atol=1e-9)
 
 
-def test_statespace_conversion():
-    sys = LPV.to_statespace(theta_from(20.0, 9e4, 8e4), outputs="e_y")
+@pytest.mark.parametrize("vx, cf, cr", [(20.0, 9e4, 8e4), (8.0, 6e4, 7e4)])
+def test_statespace_conversion(vx, cf, cr):
+    """to_statespace is the model it claims: frequency and step responses vs an independent
+    python-control system built from lateral_matrices with C = [1, 0, -L, 0] (e_y)."""
+    import control
+
+    sys = LPV.to_statespace(theta_from(vx, cf, cr), outputs="e_y")
     assert sys.nstates == 4 and sys.ninputs == 1 and sys.noutputs == 1
+    a, b, e = lateral_matrices(VEH, vx, cf, cr)
+    c = np.array([[1.0, 0.0, -VEH.lookahead_m, 0.0]])
+    ref = control.ss(a, b, c, 0.0)
+    for w in (0.05, 0.7, 3.0, 40.0):
+        g = (c @ np.linalg.solve(1j * w * np.eye(4) - a, b)).item()
+        assert complex(sys(1j * w)) == pytest.approx(g, rel=1e-9)
+    # transfer functions agree (delta -> e_y is a double integrator times a stable part)
+    num, den = control.ss2tf(sys).num[0][0], control.ss2tf(sys).den[0][0]
+    rnum, rden = control.ss2tf(ref).num[0][0], control.ss2tf(ref).den[0][0]
+    np.testing.assert_allclose(num / den[0], rnum / rden[0], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(den / den[0], rden / rden[0], rtol=1e-8, atol=1e-9)
+    # a steering step to the left moves the car left (e_y grows like t^2 at first)
+    t = np.linspace(0.0, 2.0, 201)
+    y = control.step_response(sys, t).outputs
+    np.testing.assert_allclose(y, control.step_response(ref, t).outputs, rtol=1e-9, atol=1e-12)
+    assert y[-1] > 0 and np.all(np.diff(y[1:]) > 0)
+    # state outputs and the disturbance columns
+    full = LPV.to_statespace(theta_from(vx, cf, cr), outputs="state", with_disturbance=True)
+    np.testing.assert_allclose(full.A, a, atol=1e-12)
+    np.testing.assert_allclose(full.B, np.hstack([b, e]), atol=1e-12)
+    np.testing.assert_allclose(full.C, np.eye(4))
+    with pytest.raises(ParameterError, match="outputs"):
+        LPV.to_statespace(theta_from(vx, cf, cr), outputs="e_psi")
