@@ -54,9 +54,11 @@ def test_cli_bad_files_give_one_line_errors(tmp_path, capsys):
     npz = tmp_path / "theta.npz"
     npz.write_bytes(b"PK\x03\x04\xea\xff binary")
     assert main(["design", str(npz), "--out", str(tmp_path / "c.json")]) == 2
-    assert "cannot read reduction file" in capsys.readouterr().err
-    assert main(["simulate", str(npz)]) == 2
-    assert "cannot read controller file" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert str(npz) in err and "not a text file" in err and "reduction file" in err
+    assert main(["simulate", str(npz), "--out", str(tmp_path / "r.parquet")]) == 2
+    err = capsys.readouterr().err
+    assert str(npz) in err and "controller file" in err
     assert main(["simulate", str(tmp_path / "none.json"), "--out", str(tmp_path / "x.txt")]) == 2
     assert ".parquet or .csv" in capsys.readouterr().err
 

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +24,9 @@ def test_cli_writes_contract(cli_run, theta_npz, capsys):
     assert rc == 0
     data = json.loads((out / "reduction.json").read_text())
     assert data["schema"] == "lpvlane.reduction/1" and data["l"] == 5 and data["m"] == 3
-    assert data["data_file"] == str(theta_npz)
+    # the data file is named relative to reduction.json and pinned by its hash (#14 item 7)
+    assert (out / data["data_file"]).resolve() == Path(theta_npz).resolve()
+    assert len(data["data_sha256"]) == 64
     assert np.array(data["U_s"]).shape == (5, 3)
     p = data["polytope"]
     assert p["type"] == "tight-simplex" and p["samples_outside"] == 0

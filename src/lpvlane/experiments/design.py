@@ -11,7 +11,8 @@ from typing import Any
 
 from lpvlane.errors import ConfigError, InfeasibleError
 from lpvlane.experiments.common import plant_differences, plant_record
-from lpvlane.lpv.io import read_reduction_dict, read_theta_npz, resolve_data_file
+from lpvlane.lpv.io import (DESIGN_REQUIRED, read_reduction_dict, read_theta_npz,
+                            resolve_data_file)
 from lpvlane.outdir import check_output_file
 from lpvlane.synthesis import Design, SynthesisSettings, controller_dict, write_controller_json
 from lpvlane.synthesis import design as _design
@@ -132,7 +133,7 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
         src = red.get("data_file")
         data_path = Path(src) if src and Path(src).is_absolute() else None
     else:
-        red, ctx = read_reduction_dict(reduction_json), str(reduction_json)
+        red, ctx = read_reduction_dict(reduction_json, DESIGN_REQUIRED), str(reduction_json)
         data_path = None if theta_npz is not None else resolve_data_file(reduction_json, red)
     if theta_npz is not None:
         data_path = Path(theta_npz)

@@ -73,10 +73,10 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
     content comes back as ``"controller"`` and :func:`_write_design` writes it in the parent.
     """
     from lpvlane.experiments.design import design_record, design_vehicle, run_design
-    from lpvlane.lpv.io import read_reduction_dict
+    from lpvlane.lpv.io import DESIGN_REQUIRED, read_reduction_dict
 
     t0 = time.perf_counter()
-    red = read_reduction_dict(red_json)
+    red = read_reduction_dict(red_json, DESIGN_REQUIRED)
     veh, plant = design_vehicle(red, vehicle, str(red_json))
     try:
         d = run_design(red_json, DESIGNS[name], theta_npz=theta_npz, settings=settings,

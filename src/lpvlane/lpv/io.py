@@ -29,6 +29,9 @@ from lpvlane.validation import check_array, check_choice, check_int, read_json, 
 
 _REQUIRED = ("schema", "theta_names", "l", "m", "normalization", "U_s", "singular_values",
              "eta_box", "theta_box", "polytope")
+#: What a design needs of a reduction (the rest is checked when present).
+DESIGN_REQUIRED = ("schema", "theta_names", "l", "m", "normalization", "U_s", "theta_box",
+                   "polytope")
 
 
 def write_json_atomic(path: str | Path, data: dict) -> Path:
@@ -52,12 +55,16 @@ def write_reduction(path: str | Path, reduction: Reduction | dict) -> Path:
     return write_json_atomic(path, data)
 
 
-def check_reduction_dict(data: dict, context: str) -> dict:
-    """Check keys, types, shapes and finiteness of a reduction.json mapping (ConfigError)."""
+def check_reduction_dict(data: dict, context: str,
+                         required: tuple[str, ...] = _REQUIRED) -> dict:
+    """Check keys, types, shapes and finiteness of a reduction.json mapping (ConfigError).
+
+    ``required`` keys must be present; the other known keys are checked when present.
+    """
     if data.get("schema") != SCHEMA:
-        raise ConfigError(f"{context}: schema = {data.get('schema')!r}; allowed: {SCHEMA!r} "
+        raise ConfigError(f"{context}: schema = {data.get('schema')!r:.60}; allowed: {SCHEMA!r} "
                           "(a file written by `lpvlane reduce`)")
-    require_keys(data, _REQUIRED, context)
+    require_keys(data, required, context)
     try:
         l = check_int("l", data["l"], 1, 10, context=context)
         m = check_int("m", data["m"], 1, l, context=context)
@@ -78,8 +85,13 @@ def check_reduction_dict(data: dict, context: str) -> dict:
         check_array("U_s", data["U_s"], (l, m), context=context)
         if "U" in data:
             check_array("U", data["U"], (l, l), context=context)
-        check_array("singular_values", data["singular_values"], (None,), context=context)
+        if "singular_values" in data:
+            check_array("singular_values", data["singular_values"], (None,), context=context)
+        if data.get("theta_mean") is not None:
+            check_array("theta_mean", data["theta_mean"], (l,), context=context)
         for box, n in (("eta_box", m), ("theta_box", l)):
+            if box not in data:
+                continue
             require_keys(data[box], ("lower", "upper"), f"{context}: {box}")
             lo = check_array(f"{box}.lower", data[box]["lower"], (n,), context=context)
             hi = check_array(f"{box}.upper", data[box]["upper"], (n,), context=context)
@@ -91,6 +103,9 @@ def check_reduction_dict(data: dict, context: str) -> dict:
                      context=context)
         n_v = 2**m if poly["type"] == "box" else m + 1
         check_array("polytope.vertices_eta", poly["vertices_eta"], (n_v, m), context=context)
+        if poly.get("vertices_theta") is not None:
+            check_array("polytope.vertices_theta", poly["vertices_theta"], (n_v, l),
+                        context=context)
     except ConfigError:
         raise
     except ValueError as exc:  # ParameterError from the check_* helpers
@@ -101,11 +116,11 @@ def check_reduction_dict(data: dict, context: str) -> dict:
     return data
 
 
-def read_reduction_dict(path: str | Path) -> dict:
+def read_reduction_dict(path: str | Path, required: tuple[str, ...] = _REQUIRED) -> dict:
     """Read and check reduction.json (schema, required keys, shapes, finite numbers)."""
     p = Path(path)
     data = read_json(p, "reduction")
-    return check_reduction_dict(data, str(p))
+    return check_reduction_dict(data, str(p), required)
 
 
 def resolve_data_file(reduction_path: str | Path, data: dict) -> Path | None:
