@@ -19,28 +19,32 @@ import math
 import numba
 import numpy as np
 
-from lpvlane.control.estimator import lane_estimator_step
+from lpvlane.control.estimator import LS_INIT, lane_estimator_step
+from lpvlane.control.feedforward import curvature_at, feedforward_reference
+from lpvlane.control.stiffness import stiffness_estimator_step
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
 from lpvlane.road import _kernel as RK
 
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
  P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_KP, P_KD, P_TAUF, P_AMAX, P_DMAX, P_MASS,
- P_DRAGC, P_RRC, P_DT_PLANT, P_WINDOW) = range(22)
-N_PRM = 22
+ P_DRAGC, P_RRC, P_DT_PLANT, P_WINDOW, P_LANE_BOUND, P_CAM_TIMEOUT, P_TAU_ASSUMED,
+ P_FF_PREVIEW, P_FF_MAXPREV) = range(27)
+N_PRM = 27
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
- Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_FF, Q_NBUF) = range(13)
-N_IP = 13
-W_SHINT, W_TPLANT, W_STEER, W_FX, W_PREV_ERR, W_DERR, W_HAS_PREV = range(7)
-N_WS = 7
+ Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_PD_FF, Q_NBUF, Q_ESTIMATED, Q_FF) = range(15)
+N_IP = 15
+(W_SHINT, W_TPLANT, W_STEER, W_FX, W_PREV_ERR, W_DERR, W_HAS_PREV, W_TFRAME,
+ W_LAST_FRAME_T) = range(9)
+N_WS = 9
 (I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
- I_NEED_FRAME, I_HAS_XI) = range(12)
-N_WI = 12
+ I_NEED_FRAME, I_HAS_XI, I_FF_SINGULAR, I_FF_SAT) = range(14)
+N_WI = 14
 #: Membership kinds.
 MEM_FIXED, MEM_SIMPLEX, MEM_BOX = 0, 1, 2
 #: Return codes: finished, need input from Python (then call again), errors.
-R_ROAD_END, R_MAX_DURATION, R_NEED_NOISE, R_LOG_FULL = 0, 1, 2, 3
-R_ERR_STEER, R_ERR_SCHEDULING, R_ERR_PLANT = 10, 11, 12
+R_ROAD_END, R_MAX_DURATION, R_NEED_NOISE, R_LOG_FULL, R_LANE_BOUND = 0, 1, 2, 3, 4
+R_ERR_STEER, R_ERR_SCHEDULING, R_ERR_PLANT, R_ERR_CAMERA = 10, 11, 12, 13
 #: Held camera frame: the kernel frame layout plus its capture time and a has-frame flag.
 H_TIME = RK.N_FRAME
 H_SIZE = RK.N_FRAME + 1
@@ -103,9 +107,9 @@ def _frame_index(t, prm):
 
 @numba.njit(cache=True)
 def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_hist,
-             est_params, imu_noise, stiff_noise, mem_off, mem_scale, mem_us, sx_t, sx_q, sx_v,
-             bx_lo, bx_inv, bx_bits, gains, xi, eta, prof_s, prof_v, prof_a, xp, pp, tc,
-             work, aux, dxs, log):
+             est_params, stf_state, stf_params, ff_coef, imu_noise, stiff_noise, mem_off,
+             mem_scale, mem_us, sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, xi, eta,
+             prof_s, prof_v, prof_a, xp, pp, tc, work, aux, dxs, log):
     """Run control steps until the road end, the step limit, an error or a request.
 
     Returns an ``R_*`` code; ``wi[I_K]`` is the step it stopped at (for ``R_NEED_NOISE`` /
@@ -121,6 +125,9 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
     xhat = np.zeros(4)
     xc = np.zeros(4)
     theta = np.zeros(5)
+    c_est = np.zeros(2)
+    ff_out = np.zeros(5)
+    vals = np.zeros(24)
     n_v = gains.shape[0]
     k = wi[I_K]
     while k < n_steps:
@@ -147,6 +154,9 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         if s_m >= prm[P_S_END]:
             wi[I_K] = k
             return R_ROAD_END
+        if abs(lat) > prm[P_LANE_BOUND]:
+            wi[I_K] = k
+            return R_LANE_BOUND
         lx = x + lk * math.cos(psi)
         ly = y + lk * math.sin(psi)
         _, e_yl_true, e_psil_true, _, _ = RK.project_hint(geo, lx, ly, psi, s_m + lk,
@@ -175,6 +185,12 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 held[RK.F_NUSED] = frame[RK.F_NUSED]
             held[H_TIME] = t_c
             wi[I_LASTK] = kc
+        if held[RK.F_VALID] != 0.0 and held[H_TIME] != ws[W_LAST_FRAME_T]:
+            ws[W_LAST_FRAME_T] = held[H_TIME]
+            ws[W_TFRAME] = t
+        elif t - ws[W_TFRAME] > prm[P_CAM_TIMEOUT]:
+            wi[I_K] = k
+            return R_ERR_CAMERA
         # --- IMU and lane-state estimator ----------------------------------------------------
         r_meas = r + prm[P_IMU_BIAS]
         r_meas = r_meas + (imu_noise[k] if ip[Q_IMU_NOISE] != 0 else 0.0)
@@ -195,11 +211,20 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             for i in range(4):
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
-        cf = aux[PK.A_CF]
-        cr = aux[PK.A_CR]
-        if ip[Q_STIFF_NOISE] != 0:
-            cf *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k]
-            cr *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k + 1]
+        stiffness_estimator_step(stf_state, stf_params, dt, r_meas, aux[PK.A_AY],
+                                 xp[PK.S_DELTA], vx, xhat[1], xhat[2],
+                                 1.0 if est_state[LS_INIT] > 0.5 else 0.0, c_est)
+        cf_true = aux[PK.A_CF]
+        cr_true = aux[PK.A_CR]
+        if ip[Q_ESTIMATED] != 0:
+            cf = c_est[0]
+            cr = c_est[1]
+        else:
+            cf = cf_true
+            cr = cr_true
+            if ip[Q_STIFF_NOISE] != 0:
+                cf *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k]
+                cr *= 1.0 + prm[P_STIFF_REL] * stiff_noise[2 * k + 1]
         theta[0] = vx
         theta[1] = cf
         theta[2] = cf / vx
@@ -226,12 +251,25 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                     return R_ERR_SCHEDULING
                 wi[I_OUT] += 1
         wi[I_HAS_XI] = 1
+        # --- curvature feed-forward: reference (x_ss, delta_ss) of the scheduled model -------
+        kappa_ff = 0.0
+        for i in range(5):
+            ff_out[i] = 0.0
+        if ip[Q_FF] != 0:
+            if held[RK.F_VALID] != 0.0:
+                xpv = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_PREVIEW]), prm[P_FF_MAXPREV])
+                kappa_ff = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
+                                        held[RK.F_C0 + 3], xpv)
+            if not feedforward_reference(ff_coef, theta, kappa_ff, lk, ff_out):
+                wi[I_FF_SINGULAR] += 1
         delta = 0.0
+        kx_ss = 0.0
         for i in range(4):
             g = 0.0
             for p in range(n_v):
                 g += xi[p] * gains[p, i]
-            delta += g * xc[i]
+            delta += g * (xc[i] - ff_out[i])
+            kx_ss += g * ff_out[i]
         if not math.isfinite(delta):
             ws[W_STEER] = delta
             wi[I_K] = k
@@ -240,6 +278,13 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         if abs(delta) > lim:
             wi[I_SAT] += 1
             delta = math.copysign(lim, delta)
+        steer_ff = 0.0
+        if ip[Q_FF] != 0:
+            delta = delta + ff_out[4]
+            if abs(delta) > lim:
+                wi[I_FF_SAT] += 1
+                delta = math.copysign(lim, delta)
+            steer_ff = ff_out[4] - kx_ss
         # --- speed profile and PD ------------------------------------------------------------
         if ip[Q_SPEED_CONTROL] != 0:
             v_des = _interp(s_m, prof_s, prof_v)
@@ -256,16 +301,22 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         ws[W_HAS_PREV] = 1.0
         acc = prm[P_KP] * err + prm[P_KD] * ws[W_DERR]
         force_ff = 0.0
-        if ip[Q_FF] != 0:
+        if ip[Q_PD_FF] != 0:
             acc += a_des
             force_ff = prm[P_DRAGC] * vx ** 2 + prm[P_RRC]
         acc = min(max(acc, -prm[P_DMAX]), prm[P_AMAX])
         fx = prm[P_MASS] * acc + force_ff
         # --- log -----------------------------------------------------------------------------
         if k % log_every == 0:
-            row = log[wi[I_ROW]]
-            _log_row(row, ws[W_TPLANT], xp, aux, s_m, lat, he, e_yl_true, e_psil_true, kap,
-                     xhat, de_y_true, delta, fx, v_des, theta, xi)
+            mn = np.inf
+            for i in range(n_v):
+                mn = min(mn, xi[i])
+            sig = (s_m, lat, he, e_yl_true, e_psil_true, kap, xhat[0], xhat[1], xhat[2],
+                   de_y_true, delta, fx, v_des, vx, cf_true, cf_true / vx, cr_true,
+                   cr_true / vx, mn, cf, cr, c_est[0], c_est[1], steer_ff)
+            for i in range(24):
+                vals[i] = sig[i]
+            _log_row(log[wi[I_ROW]], ws[W_TPLANT], xp, aux, vals, kappa_ff)
             wi[I_ROW] += 1
         # --- plant ---------------------------------------------------------------------------
         status, done = PK.integrate(xp, delta, fx, n_sub, prm[P_DT_PLANT], ip[Q_METHOD], pp,
@@ -284,9 +335,8 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
 
 
 @numba.njit(cache=True)
-def _log_row(row, t_s, xp, aux, s_m, lat, he, e_yl, e_psil, kap, xhat, de_y_true, steer, fx,
-             v_des, theta, xi):
-    """One row in ``LOG_COLUMNS`` order (plant readout, wheels, loop signals)."""
+def _log_row(row, t_s, xp, aux, vals, last):
+    """One row in ``LOG_COLUMNS`` order: plant readout, wheels, loop signals ``vals``, ``last``."""
     row[0] = t_s
     row[1] = xp[PK.S_X]
     row[2] = xp[PK.S_Y]
@@ -308,16 +358,6 @@ def _log_row(row, t_s, xp, aux, s_m, lat, he, e_yl, e_psil, kap, xhat, de_y_true
         row[c + 1] = aux[PK.A_ALPHA + i]
         row[c + 2] = aux[PK.A_KAPPA + i]
         c += 3
-    vals = (s_m, lat, he, e_yl, e_psil, kap, xhat[0], xhat[1], xhat[2], de_y_true, steer, fx,
-            v_des)
-    for v in vals:
-        row[c] = v
-        c += 1
-    for i in range(5):
-        row[c] = theta[i]
-        c += 1
-    mn = np.inf
-    for i in range(xi.shape[0]):
-        if xi[i] < mn:
-            mn = xi[i]
-    row[c] = mn
+    for i in range(vals.shape[0]):
+        row[c + i] = vals[i]
+    row[c + vals.shape[0]] = last

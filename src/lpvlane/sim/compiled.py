@@ -21,6 +21,8 @@ import time
 import numpy as np
 
 from lpvlane.control.estimator import LaneStateEstimator
+from lpvlane.control.feedforward import pack_lpv
+from lpvlane.control.stiffness import StiffnessEstimator, nominal_axle_stiffness
 from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
 from lpvlane.control.speed import AIR_DENSITY_KGPM3, SpeedPD, plan_speed
 from lpvlane.conventions import GRAVITY_MPS2
@@ -30,6 +32,7 @@ from lpvlane.plant import SimResult, VehiclePlant
 from lpvlane.road.camera import frame_noise, point_offsets
 from lpvlane.road.geometry import Road
 from lpvlane.sim import _loop_kernel as LK
+from lpvlane.vehicle.lateral import lane_keeping_lpv
 
 __all__ = ["simulate_compiled", "unsupported_reason"]
 
@@ -50,8 +53,24 @@ def _membership_of(scheduler) -> Membership | None | str:
     return f"scheduler {type(scheduler).__name__} has no compiled form"
 
 
+#: ClosedLoopSettings fields the kernel implements; any other field set away from its default
+#: makes :func:`unsupported_reason` name it (the Python loop then runs), so a setting added to
+#: the Python loop is never silently ignored here.
+SUPPORTED_SETTINGS: frozenset[str] = frozenset((
+    "control_rate_hz", "camera", "imu", "estimator", "use_true_state", "scheduling", "stiffness",
+    "stiffness_noise_rel", "feedforward", "feedforward_tuning", "latency_compensation",
+    "assumed_latency_s", "lane_bound_m", "camera_timeout_s", "speed_control", "speed_plan",
+    "speed_pd", "plant", "initial_offset_m", "lane_width_m", "max_duration_s", "end_margin_m",
+    "seed"))
+
+
 def unsupported_reason(road, lateral, settings) -> str | None:
     """Why the compiled loop cannot run this configuration (None: it can)."""
+    default = type(settings)()
+    for f in dataclasses.fields(settings):
+        if f.name not in SUPPORTED_SETTINGS and getattr(settings, f.name) != getattr(default,
+                                                                                      f.name):
+            return f"setting {f.name} is not implemented in the compiled loop"
     if type(road) is not Road:
         return f"road type {type(road).__name__} is not lpvlane.road.Road"
     if type(lateral) is not ScheduledStateFeedback:
@@ -108,7 +127,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     SimulationError
         As the Python loop; ``exc.result`` holds the log up to the failure.
     """
-    from lpvlane.sim.closed_loop import LOG_COLUMNS
+    from lpvlane.sim.closed_loop import LOG_COLUMNS, assumed_latency_s
 
     reason = unsupported_reason(road, lateral, settings)
     if reason is not None:
@@ -122,7 +141,11 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     dt = 1.0 / st.control_rate_hz
     lk = vehicle.lookahead_m
     cam = dataclasses.replace(st.camera, lookahead_m=lk)
-    est = LaneStateEstimator(lk, st.estimator)
+    tau_a = assumed_latency_s(st)
+    est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
+    cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
+    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness)
+    ff_coef = pack_lpv(lane_keeping_lpv(vehicle)) if st.feedforward else np.zeros(1)
     pd_st = SpeedPD(vehicle, st.speed_pd).settings
     lateral.reset()
 
@@ -153,6 +176,10 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_DRAGC] = 0.5 * AIR_DENSITY_KGPM3 * vehicle.drag_area_m2
     prm[LK.P_RRC] = vehicle.rolling_resistance_coeff * vehicle.mass_kg * GRAVITY_MPS2
     prm[LK.P_DT_PLANT], prm[LK.P_WINDOW] = st.plant.dt_s, 25.0
+    prm[LK.P_LANE_BOUND], prm[LK.P_CAM_TIMEOUT] = st.lane_bound_m, st.camera_timeout_s
+    prm[LK.P_TAU_ASSUMED] = tau_a
+    prm[LK.P_FF_PREVIEW] = st.feedforward_tuning.preview_s
+    prm[LK.P_FF_MAXPREV] = st.feedforward_tuning.max_preview_m
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
      bx_bits) = _schedule_arrays(lateral)
@@ -169,17 +196,21 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     ip[LK.Q_STIFF_NOISE] = int(st.stiffness_noise_rel > 0.0)
     ip[LK.Q_USE_TRUE] = int(st.use_true_state)
     ip[LK.Q_SPEED_CONTROL] = int(st.speed_control)
-    ip[LK.Q_FF] = int(pd_st.feedforward)
+    ip[LK.Q_PD_FF] = int(pd_st.feedforward)
+    ip[LK.Q_ESTIMATED] = int(st.scheduling == "estimated")
+    ip[LK.Q_FF] = int(st.feedforward)
 
     ws = np.zeros(LK.N_WS)
     wi = np.zeros(LK.N_WI, np.int64)
     wi[LK.I_LASTK] = -1
+    ws[LK.W_TFRAME] = st.camera.latency_s  # the first frame is due then
+    ws[LK.W_LAST_FRAME_T] = math.nan
     # Noise streams of the sensors (lpvlane.road.camera.Imu, the loop's stiffness noise).
     one = np.zeros(1)
     imu_noise = (np.random.default_rng(st.imu.seed).normal(
         0.0, st.imu.yaw_rate_noise_std_radps, n_steps) if ip[LK.Q_IMU_NOISE] else one)
     stiff_noise = (np.random.default_rng(st.seed).standard_normal(2 * n_steps)
-                   if ip[LK.Q_STIFF_NOISE] else one)
+                   if ip[LK.Q_STIFF_NOISE] and not ip[LK.Q_ESTIMATED] else one)
     offsets = point_offsets(cam)
     noise = np.zeros((1, cam.n_points))
     wi[LK.I_NOISE_K0] = -(2 ** 62)  # no frame noise drawn yet: the kernel asks for it
@@ -199,7 +230,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     while True:
         code = LK.run_loop(
             prm, ip, ws, wi, geo, offsets, noise, poses, held, est.state, est.hist, est.params,
-            imu_noise, stiff_noise, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
+            stiff.state, stiff.params, ff_coef, imu_noise, stiff_noise, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
             bx_bits, gains, xi, eta, profile.s_m, profile.speed_mps, profile.accel_mps2,
             plant._x, plant._p, plant._c, plant._work, plant._aux, plant._dx, log)
         if code == LK.R_NEED_NOISE:
@@ -228,9 +259,23 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     lateral.last_xi = xi.copy() if wi[LK.I_HAS_XI] else None
     plant._t = float(ws[LK.W_TPLANT])
     rows = log[: int(wi[LK.I_ROW])]
-    stop = {LK.R_ROAD_END: "road_end", LK.R_MAX_DURATION: "max_duration"}
+    extra = {
+        "scheduling": st.scheduling,
+        "feedforward": st.feedforward,
+        "assumed_latency_s": tau_a,
+        "camera_latency_s": st.camera.latency_s,
+        "stiffness_nominal_nprad": [cf_nom, cr_nom],
+        "stiffness_updates": stiff.updates,
+        "stiffness_fallbacks": stiff.fallbacks,
+        "stiffness_bound_hits": stiff.bound_hits,
+        "feedforward_singular": int(wi[LK.I_FF_SINGULAR]),
+        "steer_ff_saturations": int(wi[LK.I_FF_SAT]),
+    }
+    stop = {LK.R_ROAD_END: "road_end", LK.R_MAX_DURATION: "max_duration",
+            LK.R_LANE_BOUND: "lane_bound"}
     if code in stop:
-        return _result(rows, LOG_COLUMNS, name, lateral, st, stop[code], wall0, half_free)
+        return _result(rows, LOG_COLUMNS, name, lateral, st, stop[code], wall0, half_free,
+                       extra)
     k = int(wi[LK.I_K])
     if code == LK.R_ERR_PLANT:
         status = int(wi[LK.I_PSTATUS])
@@ -244,13 +289,21 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
         msg = str(SchedulingError(f"eta = {eta.tolist()} lies outside the {mem.kind} "
                                   f"polytope (tolerance {mem._tol:g})"))
         t_fail = k * dt
+    elif code == LK.R_ERR_CAMERA:
+        t = k * dt
+        msg = (f"no camera frame for {t - ws[LK.W_TFRAME]:.3g} s (camera_timeout_s = "
+               f"{st.camera_timeout_s:g} s; camera rate_hz = {st.camera.rate_hz:g}, "
+               f"latency_s = {st.camera.latency_s:g})")
+        t_fail = t
     else:  # pragma: no cover - all codes are handled above
         raise AssertionError(f"compiled loop returned code {code}")
-    result = _result(rows, LOG_COLUMNS, name, lateral, st, "error: " + msg, wall0, half_free)
+    result = _result(rows, LOG_COLUMNS, name, lateral, st, "error: " + msg, wall0, half_free,
+                     extra)
     raise SimulationError(f"run '{name}' stopped: {msg}", t_fail, result)
 
 
-def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free) -> SimResult:
+def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free,
+            extra) -> SimResult:
     cols = {c: rows[:, i].copy() for i, c in enumerate(columns)}
     meta = {
         "name": name,
@@ -262,6 +315,7 @@ def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free) -> 
         "control_steps": lateral.stats.steps,
         "speed_control": st.speed_control,
         "lane_free_half_width_m": half_free,
+        **extra,
         "engine": "compiled",
     }
     return SimResult(cols, meta)
