@@ -74,22 +74,56 @@ def test_logged_theta_is_the_plant_readout(loop_run, j_tyre):
     assert np.all(fz["fr"][curve] > fz["fl"][curve]) and np.all(fz["rr"][curve] > fz["rl"][curve])
 
 
-def test_closed_loop_applies_the_designed_scheduled_gain(loop_run, j_vehicle):
-    red, rd, d, res, sf = loop_run
-    th = np.column_stack([res[f"theta{i}"] for i in range(1, 6)])
-    x = np.column_stack([res["e_yL_m"], res["de_y_mps"], res["e_psi_rad"],
-                         res["yaw_rate_radps"]])
+def _scheduled_gain(red, rd, d, th):
     off = np.asarray(rd["normalization"]["offset"])
     sc = np.asarray(rd["normalization"]["scale"])
     eta = ((th - off) / sc) @ np.asarray(rd["U_s"])
     xi = red.membership.coords_batch(eta)
-    k = np.einsum("np,pij->nij", xi, d.gains)[:, 0, :]
-    steer = np.clip(np.einsum("ni,ni->n", k, x), -j_vehicle.steer_max_rad,
-                    j_vehicle.steer_max_rad)
-    np.testing.assert_allclose(res["steer_cmd_rad"], steer, rtol=1e-9, atol=1e-12)
+    return xi, np.einsum("np,pij->nij", xi, d.gains)[:, 0, :]
+
+
+def test_closed_loop_applies_the_designed_scheduled_gain(loop_run, j_vehicle):
+    """steer = K(theta_sched) x + steer_ff (feed-forward part logged), theta_sched built from
+    the controller's stiffness columns, K from the design's own membership."""
+    red, rd, d, res, sf = loop_run
+    vx = res["vx_mps"]
+    cf, cr = res["cf_sched_nprad"], res["cr_sched_nprad"]
+    th = np.column_stack([vx, cf, cf / vx, cr, cr / vx])
+    x = np.column_stack([res["e_yL_m"], res["de_y_mps"], res["e_psi_rad"],
+                         res["yaw_rate_radps"]])
+    xi, k = _scheduled_gain(red, rd, d, th)
+    steer = np.einsum("ni,ni->n", k, x) + res["steer_ff_rad"]
+    lim = j_vehicle.steer_max_rad
+    ok = np.abs(steer) < 0.9 * lim
+    assert ok.mean() > 0.99
+    np.testing.assert_allclose(res["steer_cmd_rad"][ok], steer[ok], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(res["xi_min"], xi.min(axis=1), atol=1e-12)
     assert res.meta["samples_outside_polytope"] == sf.stats.samples_outside_polytope
     assert res.meta["stop_reason"] == "road_end"
+    # the estimated stiffness the controller used stays near the plant's (else the test
+    # above would compare against a meaningless schedule)
+    rel = np.abs(cf - res["cf_axle_nprad"]) / res["cf_axle_nprad"]
+    assert np.median(rel) < 0.2
+
+
+def test_true_scheduling_uses_the_plant_readout(j_reduced, j_vehicle, j_tyre):
+    red, rd, d, ctrl = j_reduced
+    if d.polytope_type == "box":
+        pytest.skip("one closed-loop run (tight simplex) is enough")
+    sf = ScheduledStateFeedback(ctrl, j_vehicle.steer_max_rad, design="lpv-reduced")
+    st = dataclasses.replace(ClosedLoopSettings(), use_true_state=True, scheduling="true",
+                             feedforward=False, end_margin_m=45.0)
+    res = simulate(j_vehicle, j_tyre, interchange(approach_m=60.0, exit_m=60.0), sf, st)
+    np.testing.assert_array_equal(res["cf_sched_nprad"], res["cf_axle_nprad"])
+    np.testing.assert_array_equal(res["cr_sched_nprad"], res["cr_axle_nprad"])
+    th = np.column_stack([res[f"theta{i}"] for i in range(1, 6)])
+    x = np.column_stack([res["e_yL_m"], res["de_y_mps"], res["e_psi_rad"],
+                         res["yaw_rate_radps"]])
+    _, k = _scheduled_gain(red, rd, d, th)
+    steer = np.clip(np.einsum("ni,ni->n", k, x), -j_vehicle.steer_max_rad,
+                    j_vehicle.steer_max_rad)
+    np.testing.assert_allclose(res["steer_cmd_rad"], steer, rtol=1e-9, atol=1e-12)
+    assert np.all(res["steer_ff_rad"] == 0.0)
 
 
 def test_lookahead_error_geometry_on_the_straight(loop_run, j_vehicle):
