@@ -128,16 +128,6 @@ class SimResult:
         """Plot this run (and ``others``) with :func:`plot_results`; optionally save to ``path``."""
         return plot_results([self, *others], path, x=x)
 
-    def append_columns(self, extra: Mapping[str, np.ndarray]) -> "SimResult":
-        """New result with additional (or replaced) columns of the same length."""
-        cols = dict(self.columns)
-        cols.update({k: np.asarray(v) for k, v in extra.items()})
-        return SimResult(cols, self.meta)
-
-    def slice(self, start: int, stop: int | None = None) -> "SimResult":
-        """Rows ``start:stop``."""
-        return SimResult({k: v[start:stop] for k, v in self.columns.items()}, self.meta)
-
     def to_pandas(self) -> "pandas.DataFrame":
         """``pandas.DataFrame`` with one column per signal; ``meta`` goes into ``df.attrs``."""
         import pandas as pd

@@ -9,8 +9,6 @@ In steady cornering with ``a_y = V^2 / R`` and small angles, ``phi_ss = m_s h_rc
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from lpvlane.conventions import GRAVITY_MPS2
@@ -50,10 +48,3 @@ def roll_limited_speed_mps(veh: VehicleParams, radius_m: float | np.ndarray,
     out = np.sqrt(v2)
     return float(out) if out.ndim == 0 else out
 
-
-def roll_rhs(veh: VehicleParams, phi_rad: float, phi_dot_radps: float, ay_mps2: float) -> float:
-    """Roll acceleration phi_dd [rad/s^2] of the 1-DOF model."""
-    ix = veh.roll_inertia_axis_kgm2
-    ms_h = veh.sprung_mass_kg * veh.h_rc_m
-    return (ms_h * (ay_mps2 + GRAVITY_MPS2 * math.sin(phi_rad))
-            - veh.roll_stiffness_nmprad * phi_rad - veh.roll_damping_nmsprad * phi_dot_radps) / ix
