@@ -35,6 +35,11 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
              "plot one or more runs (e_y, heading, steering, speed, roll, scheduling)"),
     "config": ("lpvlane.experiments.config", "cli_config",
                "check a config file and print the effective settings (or the key reference)"),
+    "evaluate": ("lpvlane.experiments.suite_run", "cli_evaluate",
+                 "run a scenario suite (file or built-in name) on Dask into a Parquet dataset "
+                 "with summary.json and report.html"),
+    "presets": ("lpvlane.experiments.suite", "cli_presets",
+                "list road kinds, vehicles, tyres and built-in suites with their parameters"),
 }
 
 #: Optional packages of a command: (import name, extra that installs it).
@@ -131,6 +136,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--x", default="s", choices=["s", "t"],
                    help="abscissa: arc length s [m] or time t [s]")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+
+    p = add("evaluate")
+    p.add_argument("suite", help="suite TOML file or built-in suite name (`lpvlane presets`)")
+    p.add_argument("--out", required=True, help="output folder (resumable; locked while running)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster worker processes (default: one per CPU)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="existing Dask scheduler, e.g. tcp://host:8786 (instead of a "
+                        "LocalCluster)")
+    p.add_argument("--save-runs", action="store_true",
+                   help="also keep every run's time series in OUT/runs/")
+    p.add_argument("--force", action="store_true", help="rerun runs whose rows exist")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    add("presets")
 
     p = add("config")
     p.add_argument("--config", default=None, help="TOML file to check (default: the defaults)")
