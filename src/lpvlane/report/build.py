@@ -1,4 +1,9 @@
-"""Build figures and ``report.html`` from the artefacts of ``lpvlane reproduce`` (plain files)."""
+"""Build figures and ``report.html`` from the artefacts of ``lpvlane reproduce`` (plain files).
+
+Reads ``results.json``, ``theta.npz``, ``reduction.json``, ``runs/*.parquet`` and, when
+present, ``campaign.json`` (``lpvlane campaign``) and a scenario-suite folder
+(``lpvlane suite``), and writes ``figures/*.png`` and ``report.html``.
+"""
 
 from __future__ import annotations
 
@@ -13,33 +18,68 @@ from lpvlane.report import figures as rf
 from lpvlane.report.html import write_report
 from lpvlane.road.presets import get_road
 
+#: Folder names (inside the reproduce folder) where a scenario-suite output is looked for.
+SUITE_DIRS: tuple[str, ...] = ("suite", "suites")
 
-def _reduction_figures(out: Path) -> dict[str, str]:
+
+def _theta_time(data: dict) -> np.ndarray:
+    """Runs restart their clocks at 0: the time of all runs laid end to end [s]."""
+    t = np.asarray(data["t_s"], float).copy()
+    ids = np.asarray(data["run_id"])
+    dt = t[1] - t[0] if len(t) > 1 else 0.1
+    for k in range(1, len(t)):
+        if ids[k] != ids[k - 1]:
+            t[k:] += t[k - 1] - t[k] + dt
+    return t
+
+
+def _run_theta(res: SimResult) -> np.ndarray:
+    return np.column_stack([res[f"theta{i}"] for i in range(1, 6)])
+
+
+def _reduction_figures(out: Path, data: dict, sims: dict[str, SimResult]) -> dict[str, str]:
     """The paper's three reduction figures, drawn by lpvlane.lpv.figures from the artefacts."""
-    from lpvlane.experiments.collect import read_theta
     from lpvlane.lpv.figures import reduction_figures
     from lpvlane.lpv.io import load_reduction
 
     red = load_reduction(out / "reduction.json")
-    data = read_theta(out / "theta.npz")
-    # Runs restart their clocks at 0: plot against the time of all runs laid end to end.
-    t = np.asarray(data["t_s"], float).copy()
-    ids = np.asarray(data["run_id"])
-    for k in range(1, len(t)):
-        if ids[k] != ids[k - 1]:
-            t[k:] += t[k - 1] - t[k] + (t[1] - t[0] if len(t) > 1 else 0.1)
-    reduction_figures(red, data["theta"], out / "figures", t)
+    overlay = {f"interchange: {rf.LABELS.get(k, k)}": _run_theta(sims[k])
+               for k in ("lpv_reduced",) if k in sims}
+    reduction_figures(red, data["theta"], out / "figures", _theta_time(data), overlay)
     return {
-        "Fraction of total variation v_m against the reduced dimension m": "figures/vm.png",
-        f"Scheduling variables theta_i (collected) and their reconstruction theta_hat_i "
-        f"(m = {red.m})": "figures/theta_reconstruction.png",
-        "Reduced scheduling trajectory eta with the polytope used and the box":
-            "figures/eta_polytope.png",
+        "Fraction of total variation v_m against the reduced dimension m (left) and 1 - v_m "
+        "on a log axis (right)": "figures/vm.png",
+        f"Scheduling variables theta_i (collected, red) and their reconstruction theta_hat_i "
+        f"(m = {red.m}, blue), with the residual theta_i - theta_hat_i":
+            "figures/theta_reconstruction.png",
+        "Reduced scheduling trajectory eta (collected data) with the polytope used (labelled "
+        "vertices), the box, and the interchange run's eta on top": "figures/eta_polytope.png",
     }
 
 
-def build_report(out_dir: str | Path) -> Path:
-    """Draw every figure into ``OUT/figures`` and write ``OUT/report.html``."""
+def find_suite(out: Path, suite_dir: str | Path | None = None) -> Path | None:
+    """The scenario-suite folder to link: ``suite_dir`` if given, else one inside ``out``."""
+    if suite_dir is not None:
+        p = Path(suite_dir)
+        if not p.is_dir():
+            raise ConfigError(f"suite folder {p} not found")
+        return p
+    for name in SUITE_DIRS:
+        if (out / name).is_dir():
+            return out / name
+    return None
+
+
+def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Path:
+    """Draw every figure into ``OUT/figures`` and write ``OUT/report.html``.
+
+    Parameters
+    ----------
+    out_dir : the folder of ``lpvlane reproduce``.
+    suite_dir : a scenario-suite output folder to link (default: ``OUT/suite`` if present).
+    """
+    from lpvlane.experiments.collect import read_theta
+
     out = Path(out_dir)
     res_path = out / "results.json"
     if not res_path.exists():
@@ -50,33 +90,46 @@ def build_report(out_dir: str | Path) -> Path:
         p = out / "runs" / f"{name}.parquet"
         if p.exists():
             sims[name] = SimResult.from_parquet(p)
-    road = get_road(results.get("settings", {}).get("road", "interchange"))
+    settings = results.get("settings", {})
+    preset = settings.get("road", "interchange")
+    road = get_road(preset)
+    label = rf.road_label(road, preset)
+    data = read_theta(out / "theta.npz")
     fig_dir = out / "figures"
-    figures = _reduction_figures(out)
+    figures = _reduction_figures(out, data, sims)
     with_sc = {k: v for k, v in sims.items() if k in ("lti", "lpv_reduced", "lpv_full")}
-    main = {k: v for k, v in sims.items() if k in ("lti", "lpv_reduced")}
-    if main:
-        rf.plot_trajectories(road, main, fig_dir / "trajectories.png")
-        figures["Road and global trajectories of the LTI and the reduced LPV controller"] = \
-            "figures/trajectories.png"
+    everything = {k: v for k, v in sims.items()
+                  if k in ("lti", "lpv_reduced", "lpv_full", "lti_no_speed_control")}
+    if everything:
+        rf.plot_trajectories(road, everything, fig_dir / "trajectories.png", label)
+        figures[f"Road {label} and the global trajectories of every run (dashed: LTI without "
+                f"speed control, the paper's lane-crossing case)"] = "figures/trajectories.png"
+        free = float(next(iter(everything.values())).meta.get("lane_free_half_width_m", np.nan))
+        rf.plot_signal(everything, "e_y_m", "e_y [m]", fig_dir / "ey.png",
+                       f"lateral offset e_y on {label} (dotted: a wheel touches the lane "
+                       f"marking)", limit=free)
+        figures[f"Lateral offset error e_y on {label}"] = "figures/ey.png"
     if with_sc:
-        free = float(next(iter(with_sc.values())).meta.get("lane_free_half_width_m", np.nan))
-        rf.plot_signal(with_sc, "e_y_m", "e_y [m]", fig_dir / "ey.png",
-                       "lateral offset e_y (dotted: a wheel touches the lane marking)", limit=free)
-        figures["Lateral offset error e_y on the interchange"] = "figures/ey.png"
-        rf.plot_signal(with_sc, "steer_rad", "steering angle [deg]", fig_dir / "steer.png",
-                       "road-wheel steering angle", scale=180 / np.pi)
-        figures["Steering angle on the interchange"] = "figures/steer.png"
-        box = None
-        red = json.loads((out / "reduction.json").read_text())
-        if "theta_box" in red:
-            box = (np.asarray(red["theta_box"]["lower"]), np.asarray(red["theta_box"]["upper"]))
-        rf.plot_scheduling(with_sc, box, fig_dir / "scheduling.png")
-        figures["Scheduling variables measured on the interchange vs the collected range"] = \
+        rf.plot_steering(with_sc, fig_dir / "steer.png",
+                         f"road-wheel steering angle on {label} (with speed control)")
+        figures["Steering angle of the designs, with a zoom on the three largest differences "
+                "P1-P3 between LPV reduced and LTI"] = "figures/steer.png"
+        rf.plot_scheduling(with_sc, data["theta"], fig_dir / "scheduling.png")
+        figures["Scheduling variables measured on the interchange against the collected "
+                "data (range lines, and every collected sample in the V_x planes)"] = \
             "figures/scheduling.png"
-    roll = {k: v for k, v in sims.items() if k in ("lti", "lti_no_speed_control")}
+    roll = {k: v for k, v in sims.items() if k in ("lpv_reduced", "lti_no_speed_control")}
     if roll:
-        rf.plot_speed_roll(roll, fig_dir / "speed_roll.png")
-        figures["Speed and roll angle with and without the roll-limited speed control"] = \
+        phi = settings.get("loop", {}).get("speed_plan", {}).get("roll_max_rad")
+        rf.plot_speed_roll(roll, fig_dir / "speed_roll.png", phi)
+        figures["Speed and roll angle: LPV reduced with the roll-limited speed control vs LTI "
+                "at constant cruise speed, with the roll bound phi_max"] = \
             "figures/speed_roll.png"
-    return write_report(out, results, figures)
+    campaign = None
+    if (out / "campaign.json").exists():
+        try:
+            campaign = json.loads((out / "campaign.json").read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"{out / 'campaign.json'}: unreadable ({exc})") from None
+    suite = find_suite(out, suite_dir)
+    return write_report(out, results, figures, campaign=campaign, suite_dir=suite)

@@ -1,4 +1,9 @@
-"""Figures of the interchange experiment (matplotlib, no pyplot state, saved atomically)."""
+"""Figures of the interchange experiment, compared with the paper's (matplotlib, no pyplot state).
+
+Every figure is saved atomically with :func:`lpvlane.atomic.atomic_save_figure` (the one
+figure writer of lpvlane). Runs are drawn in fixed colours so the figures read together:
+LTI red, LPV reduced blue, LPV full green, LTI without speed control orange.
+"""
 
 from __future__ import annotations
 
@@ -6,16 +11,29 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from lpvlane.atomic import atomic_save_figure
 from lpvlane.plant import SimResult
 from lpvlane.road.figures import plot_road
+from lpvlane.road.geometry import Road
 
 COLORS = {"lti": "tab:red", "lpv_reduced": "tab:blue", "lpv_full": "tab:green",
           "lti_no_speed_control": "tab:orange"}
 LABELS = {"lti": "LTI (50 km/h design)", "lpv_reduced": "LPV reduced (m = 3)",
           "lpv_full": "LPV full (l = 5)", "lti_no_speed_control": "LTI, no speed control"}
+DPI = 120
+
+
+def road_label(road: Road, preset: str | None = None) -> str:
+    """The road as the CLI names it: preset, geometry name, length and smallest radius."""
+    kmax = float(road.max_abs_curvature) if hasattr(road, "max_abs_curvature") else 0.0
+    radius = f", radius {1.0 / kmax:.0f} m" if kmax > 0 else ""
+    head = f"{preset} ({road.name}" if preset and preset != road.name else f"{road.name} ("
+    sep = ", " if preset and preset != road.name else ""
+    return f"{head}{sep}{road.length_m:.0f} m{radius})"
 
 
 def _curve_span(res: SimResult, kappa_min: float = 1e-3) -> tuple[float, float] | None:
@@ -26,27 +44,37 @@ def _curve_span(res: SimResult, kappa_min: float = 1e-3) -> tuple[float, float] 
     return float(s.min()), float(s.max())
 
 
-def _shade_curve(ax, span) -> None:
+def _shade_curve(ax: Axes, span: tuple[float, float] | None) -> None:
     if span is not None:
         ax.axvspan(*span, color="0.92", zorder=0, label="curve (clothoids + arc)")
 
 
-def plot_trajectories(road, runs: Mapping[str, SimResult], path: str | Path) -> Figure:
-    """Road and global trajectories, with a zoom where the LTI and LPV paths differ most."""
+def _line(ax: Axes, name: str, x: np.ndarray, y: np.ndarray, **kw: object) -> None:
+    ls = "--" if name == "lti_no_speed_control" else "-"
+    ax.plot(x, y, color=COLORS.get(name), lw=kw.pop("lw", 1.2), ls=kw.pop("ls", ls),
+            label=LABELS.get(name, name), **kw)
+
+
+def plot_trajectories(road: Road, runs: Mapping[str, SimResult], path: str | Path,
+                      label: str | None = None) -> Figure:
+    """Road and global trajectories (all runs, the no-speed-control run included), with a
+    zoom where the trajectories differ most."""
     fig = Figure(figsize=(11, 5.2))
     ax, axz = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     for a in (ax, axz):
         plot_road(road, ax=a)
         for name, res in runs.items():
-            a.plot(res["x_m"], res["y_m"], color=COLORS.get(name), lw=1.2,
-                   label=LABELS.get(name, name))
-    ax.set_title(f"{road.name}: global trajectories")
-    ref = next(iter(runs.values()))
+            _line(a, name, res["x_m"], res["y_m"])
+    ax.set_title(f"{label or road.name}: global trajectories", fontsize=10)
+    # zoom at the largest offset of any run (the paper's lane-crossing case if present)
+    name_max = max(runs, key=lambda n: float(np.max(np.abs(runs[n]["e_y_m"]))))
+    ref = runs[name_max]
     k = int(np.argmax(np.abs(ref["e_y_m"])))
     cx, cy = ref["x_m"][k], ref["y_m"][k]
-    axz.set_xlim(cx - 3, cx + 3)
-    axz.set_ylim(cy - 3, cy + 3)
-    axz.set_title(f"zoom at the largest offset (s = {ref['s_m'][k]:.0f} m)")
+    axz.set_xlim(cx - 4, cx + 4)
+    axz.set_ylim(cy - 4, cy + 4)
+    axz.set_title(f"zoom at the largest offset ({LABELS.get(name_max, name_max)}, "
+                  f"s = {ref['s_m'][k]:.0f} m)", fontsize=10)
     ax.legend(loc="best", fontsize=8)
     if axz.get_legend() is not None:
         axz.get_legend().remove()
@@ -55,7 +83,7 @@ def plot_trajectories(road, runs: Mapping[str, SimResult], path: str | Path) -> 
         a.set_xlabel("X [m]")
         a.set_ylabel("Y [m]")
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
+    atomic_save_figure(fig, path, dpi=DPI)
     return fig
 
 
@@ -66,69 +94,175 @@ def plot_signal(runs: Mapping[str, SimResult], column: str, ylabel: str, path: s
     ax = fig.add_subplot(1, 1, 1)
     _shade_curve(ax, _curve_span(next(iter(runs.values()))))
     for name, res in runs.items():
-        ax.plot(res["s_m"], scale * res[column], color=COLORS.get(name), lw=1.2,
-                label=LABELS.get(name, name))
+        _line(ax, name, res["s_m"], scale * res[column])
     if limit is not None:
         for sgn in (-1, 1):
             ax.axhline(sgn * scale * limit, color="k", ls=":", lw=0.8)
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("arc length s [m]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
+    atomic_save_figure(fig, path, dpi=DPI)
     return fig
 
 
-def plot_speed_roll(runs: Mapping[str, SimResult], path: str | Path) -> Figure:
-    """Speed (with the roll-limited target) and roll angle, with and without speed control."""
+def steering_marks(a: SimResult, b: SimResult, n: int = 3, min_gap_m: float = 40.0
+                   ) -> list[float]:
+    """Arc lengths [m] of the ``n`` largest separated peaks of |delta_b - delta_a|.
+
+    The paper marks three steering corrections P1-P3 where the LPV controller departs from
+    the LTI one; here they are found from the data: the largest local differences, at
+    least ``min_gap_m`` apart, in the order they occur along the road.
+    """
+    s = a["s_m"]
+    diff = np.abs(np.interp(s, b["s_m"], b["steer_rad"]) - a["steer_rad"])
+    order = np.argsort(diff)[::-1]
+    marks: list[float] = []
+    for i in order:
+        if diff[i] <= 0:
+            break
+        if all(abs(s[i] - m) >= min_gap_m for m in marks):
+            marks.append(float(s[i]))
+        if len(marks) == n:
+            break
+    return sorted(marks)
+
+
+def plot_steering(runs: Mapping[str, SimResult], path: str | Path, title: str) -> Figure:
+    """Steering angle of every design, a zoom where they differ and the P1-P3 marks."""
+    fig = Figure(figsize=(10, 7))
+    ax, axz = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    deg = 180.0 / np.pi
+    span = _curve_span(next(iter(runs.values())))
+    _shade_curve(ax, span)
+    for name, res in runs.items():
+        for a in (ax, axz):
+            _line(a, name, res["s_m"], deg * res["steer_rad"])
+    marks: list[float] = []
+    if "lti" in runs and "lpv_reduced" in runs:
+        marks = steering_marks(runs["lti"], runs["lpv_reduced"])
+    for j, sm in enumerate(marks):
+        y = deg * float(np.interp(sm, runs["lpv_reduced"]["s_m"], runs["lpv_reduced"]["steer_rad"]))
+        for a in (ax, axz):
+            a.axvline(sm, color="0.4", lw=0.7, ls=":")
+            a.annotate(f"P{j + 1}", (sm, y), xytext=(4, 8), textcoords="offset points",
+                       fontsize=9, fontweight="bold")
+    if marks:
+        lo, hi = min(marks) - 40.0, max(marks) + 40.0
+        axz.set_xlim(lo, hi)
+        vals = np.concatenate([deg * r["steer_rad"][(r["s_m"] >= lo) & (r["s_m"] <= hi)]
+                               for r in runs.values()])
+        if vals.size:
+            pad = 0.08 * max(float(np.ptp(vals)), 1e-3)
+            axz.set_ylim(float(vals.min()) - pad, float(vals.max()) + pad)
+        axz.set_title("zoom on P1-P3: the largest steering differences LPV reduced vs LTI "
+                      "(found from the data)", fontsize=9)
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="best", fontsize=8)
+    for a in (ax, axz):
+        a.set_ylabel("steering angle [deg]")
+        a.grid(alpha=0.3)
+    axz.set_xlabel("arc length s [m]")
+    fig.tight_layout()
+    atomic_save_figure(fig, path, dpi=DPI)
+    return fig
+
+
+def plot_speed_roll(runs: Mapping[str, SimResult], path: str | Path,
+                    roll_max_rad: float | None = None) -> Figure:
+    """The paper's roll comparison: LPV with the roll-limited speed control against LTI
+    without it (constant cruise speed), with the roll bound phi_max."""
     fig = Figure(figsize=(10, 6.5))
     ax1, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
     span = _curve_span(next(iter(runs.values())))
     for a in (ax1, ax2):
         _shade_curve(a, span)
     for name, res in runs.items():
-        c = COLORS.get(name)
-        ax1.plot(res["s_m"], 3.6 * res["vx_mps"], color=c, lw=1.2, label=LABELS.get(name, name))
-        ax2.plot(res["s_m"], np.degrees(res["roll_rad"]), color=c, lw=1.2,
-                 label=LABELS.get(name, name))
-    first = next(iter(runs.values()))
-    ax1.plot(first["s_m"], 3.6 * first["speed_des_mps"], "k--", lw=0.8, label="speed target")
+        _line(ax1, name, res["s_m"], 3.6 * res["vx_mps"])
+        _line(ax2, name, res["s_m"], np.degrees(res["roll_rad"]))
+    with_sc = [r for r in runs.values() if r.meta.get("speed_control", True)]
+    if with_sc:
+        ref = with_sc[0]
+        ax1.plot(ref["s_m"], 3.6 * ref["speed_des_mps"], "k:", lw=0.9,
+                 label="roll-limited speed target")
+    if roll_max_rad is not None:
+        for sgn in (-1, 1):
+            ax2.axhline(sgn * np.degrees(roll_max_rad), color="k", ls="-.", lw=0.9,
+                        label=f"phi_max = {np.degrees(roll_max_rad):.1f} deg" if sgn > 0
+                        else None)
     ax1.set_ylabel("speed [km/h]")
     ax2.set_ylabel("roll angle [deg]")
     ax2.set_xlabel("arc length s [m]")
-    ax1.set_title("speed and roll: roll-limited speed control vs constant cruise speed")
+    ax1.set_title("roll: LPV with roll-limited speed control vs LTI at constant cruise speed "
+                  "(the paper's comparison)", fontsize=10)
     for a in (ax1, ax2):
         a.grid(alpha=0.3)
         a.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
+    atomic_save_figure(fig, path, dpi=DPI)
     return fig
 
 
-def plot_scheduling(runs: Mapping[str, SimResult], theta_box: tuple[np.ndarray, np.ndarray] | None,
+#: (run column, label, scale, index in theta) of the scheduling figure.
+SCHEDULING = (("theta1", "V_x [m/s]", 1.0, 0), ("theta2", "2C_f [kN/rad]", 1e-3, 1),
+              ("theta4", "2C_r [kN/rad]", 1e-3, 3))
+
+
+def plot_scheduling(runs: Mapping[str, SimResult], theta_data: np.ndarray | None,
                     path: str | Path) -> Figure:
-    """Measured V_x, 2C_f and 2C_r during the interchange runs against the collected range."""
-    fig = Figure(figsize=(10, 6.5))
-    names = [("theta1", "V_x [m/s]", 0), ("theta2", "2C_f [kN/rad]", 1), ("theta4", "2C_r [kN/rad]", 3)]
-    for i, (col, label, j) in enumerate(names):
-        ax = fig.add_subplot(3, 1, i + 1)
-        scale = 1e-3 if j else 1.0
+    """Measured V_x, 2C_f, 2C_r on the interchange against the collected data.
+
+    Left: the signals along the road with the collected minimum and maximum as dashed lines
+    (the axes cover both, so the data range is visible). Right: the planes (V_x, 2C_f) and
+    (V_x, 2C_r) with every collected sample in grey and the runs on top.
+    """
+    fig = Figure(figsize=(12, 7.5))
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.6, 1.0))
+    th = None if theta_data is None else np.atleast_2d(np.asarray(theta_data, float))
+    for i, (col, label, scale, j) in enumerate(SCHEDULING):
+        ax = fig.add_subplot(gs[i, 0])
+        vals = []
         for name, res in runs.items():
-            ax.plot(res["s_m"], scale * res[col], color=COLORS.get(name), lw=1.0,
-                    label=LABELS.get(name, name))
-        if theta_box is not None:
-            lo, hi = theta_box
-            ax.axhspan(scale * lo[j], scale * hi[j], color="0.9", zorder=0,
-                       label="range of the collected data")
+            _line(ax, name, res["s_m"], scale * res[col], lw=1.0)
+            vals.append(scale * res[col])
+        if th is not None:
+            lo, hi = scale * th[:, j].min(), scale * th[:, j].max()
+            ax.axhline(lo, color="k", ls="--", lw=0.8, label="collected min / max")
+            ax.axhline(hi, color="k", ls="--", lw=0.8)
+            vals.append(np.array([lo, hi]))
+        v = np.concatenate(vals)
+        pad = 0.06 * max(float(np.ptp(v)), 1e-9)
+        ax.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         if i == 0:
-            ax.set_title("scheduling variables measured on the interchange")
-            ax.legend(loc="best", fontsize=8)
-    fig.axes[-1].set_xlabel("arc length s [m]")
+            ax.set_title("scheduling variables on the interchange vs the collected range",
+                         fontsize=10)
+            ax.legend(loc="best", fontsize=7)
+        if i == 2:
+            ax.set_xlabel("arc length s [m]")
+    right = gs[:, 1].subgridspec(2, 1)
+    for i, (col, label, scale, j) in enumerate(SCHEDULING[1:]):
+        ax = fig.add_subplot(right[i, 0])
+        if th is not None:
+            ax.plot(th[:, 0], scale * th[:, j], ".", ms=1.5, color="0.7",
+                    label="collected samples")
+        for name, res in runs.items():
+            ax.plot(res["theta1"], scale * res[col], color=COLORS.get(name), lw=1.0,
+                    label=LABELS.get(name, name))
+        ax.set_xlabel("V_x [m/s]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(loc="best", fontsize=7, markerscale=4)
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
+    atomic_save_figure(fig, path, dpi=DPI)
     return fig
+
+
+def legend_proxy(color: str, label: str, **kw: object) -> Line2D:
+    """A legend entry for an artist that has none (3-D collections, box edges)."""
+    return Line2D([0], [0], color=color, label=label, **kw)

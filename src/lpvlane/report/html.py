@@ -100,8 +100,78 @@ def verdict_text(results: dict) -> list[str]:
     return out
 
 
-def write_report(out_dir: str | Path, results: dict, figures: dict[str, str]) -> Path:
-    """Write ``report.html`` into ``out_dir``; ``figures`` maps captions to relative paths."""
+def is_quick(results: dict) -> bool:
+    """Whether results.json comes from a ``--quick`` run (its collection is QUICK_COLLECT)."""
+    from lpvlane.experiments.collect import QUICK_COLLECT
+    from lpvlane.experiments.config import settings_dict
+
+    if "quick" in results:
+        return bool(results["quick"])
+    return results.get("settings", {}).get("collect") == settings_dict(QUICK_COLLECT)
+
+
+def banners(results: dict) -> list[str]:
+    """Warnings shown at the top of the page (quick run, scheduling outside the polytope)."""
+    out = []
+    if is_quick(results):
+        c = results.get("settings", {}).get("collect", {})
+        out.append(f"This is a --quick run ({c.get('n_roads')} highway roads of "
+                   f"{c.get('road_length_m')} m for the data): a smoke test, not the paper's "
+                   f"experiment. Run `lpvlane reproduce` without --quick for the real numbers.")
+    for name, m in results.get("runs", {}).items():
+        n_out = m.get("samples_outside_polytope") or 0
+        if n_out > 0:
+            n = m.get("control_steps")
+            share = f" of {n}" if n else ""
+            out.append(f"Run {name}: {n_out}{share} scheduling samples left the polytope. They "
+                       f"were projected onto it, so the LMI certificate does not cover this "
+                       f"run; its result is not backed by the theorem.")
+    return out
+
+
+def _campaign_html(campaign: dict | None) -> str:
+    if not campaign or not campaign.get("rows"):
+        return ""
+    rows = []
+    for r in campaign["rows"]:
+        def cell(d: dict) -> str:
+            if not isinstance(d, dict) or "error" in d:
+                return "failed"
+            return f"{d.get('ey_rms_m', 0):.3f} / {d.get('ey_max_m', 0):.3f}"
+        rows.append([html.escape(str(r.get("variant"))), cell(r.get("lti", {})),
+                     cell(r.get("lpv_reduced", {})), _fmt(r.get("ey_rms_reduction_pct"), "{:.1f}")])
+    return ("<h2>Campaign: the comparison under other common synthesis settings</h2>"
+            "<p>From <code>campaign.json</code> (<code>lpvlane campaign</code>): both designs "
+            "redesigned with each variant of the shared settings and rerun.</p>"
+            + _table(["variant (common to both designs)", "LTI e_y RMS / max [m]",
+                      "LPV reduced e_y RMS / max [m]", "RMS reduction [%]"], rows))
+
+
+def _suite_html(out: Path, suite_dir: Path | None) -> str:
+    if suite_dir is None:
+        return ""
+    import os
+
+    rel = Path(os.path.relpath(suite_dir, out))
+    pages = sorted(p for p in suite_dir.glob("*.html"))
+    items = "".join(f'<li><a href="{html.escape(str(rel / p.name))}">{html.escape(p.name)}</a>'
+                    f"</li>" for p in pages)
+    files = sorted(p.name for p in suite_dir.iterdir() if p.is_file() and p.suffix in
+                   (".json", ".csv", ".parquet"))
+    listing = (f"<p>Result files: {html.escape(', '.join(files[:20]))}"
+               f"{' ...' if len(files) > 20 else ''}</p>") if files else ""
+    return (f"<h2>Scenario suite</h2><p>Scenario-suite results in "
+            f"<code>{html.escape(str(rel))}</code>:</p><ul>{items or '<li>no page</li>'}</ul>"
+            + listing)
+
+
+def write_report(out_dir: str | Path, results: dict, figures: dict[str, str],
+                 campaign: dict | None = None, suite_dir: Path | None = None) -> Path:
+    """Write ``report.html`` into ``out_dir``; ``figures`` maps captions to relative paths.
+
+    ``campaign`` is the content of campaign.json and ``suite_dir`` a scenario-suite output
+    folder to link, both shown when given.
+    """
     out = Path(out_dir)
     runs = results.get("runs", {})
     red = results.get("reduction", {})
@@ -141,19 +211,26 @@ def write_report(out_dir: str | Path, results: dict, figures: dict[str, str]) ->
         f'<figure><img src="{html.escape(p)}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}'
         f"</figcaption></figure>" for c, p in figures.items())
     verdict = "".join(f"<p>{html.escape(t)}</p>" for t in verdict_text(results))
-    settings = html.escape(json.dumps(results.get("settings", {}), indent=1))
+    shown = dict(results.get("settings", {}))
+    if results.get("synthesis_settings"):
+        shown["synthesis"] = results["synthesis_settings"]  # the values used, defaults included
+    settings = html.escape(json.dumps(shown, indent=1))
+    banner = "".join(f'<p class="banner">{html.escape(t)}</p>' for t in banners(results))
+    quick_title = " (--quick smoke test)" if is_quick(results) else ""
     vers = html.escape(json.dumps(results.get("versions", {}), indent=1))
     page = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
-<title>lpvlane reproduce: LPV lane keeping with PCA scheduling reduction</title>
+<title>lpvlane reproduce{quick_title}: LPV lane keeping with PCA scheduling reduction</title>
 <style>
 body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
 table {{ border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }}
 th, td {{ border: 1px solid #bbb; padding: 3px 8px; text-align: right; }}
 th {{ background: #eee; }} td:first-child {{ text-align: left; }}
 figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }} pre {{ background: #f6f6f6; padding: 1em; }}
+.banner {{ background: #fff3cd; border: 1px solid #e0b400; padding: 0.6em 1em; font-weight: bold; }}
 </style></head><body>
-<h1>Robust LPV lane keeping with scheduling-variable reduction: reproduction</h1>
+<h1>Robust LPV lane keeping with scheduling-variable reduction: reproduction{quick_title}</h1>
+{banner}
 <p>Method: Quan, Kim, Chung, <i>Robust Control for Lane Keeping System Using Linear Parameter
 Varying Approach with Scheduling Variables Reduction</i> (arXiv:2105.00712). The paper validated
 on CarSim; this run uses lpvlane's own nonlinear full-vehicle plant (Magic Formula 5.2 tyres,
@@ -170,12 +247,14 @@ roll and load transfer), checked against CommonRoad's multi-body model
 {_table(["design", "bound |e_yL| [m]", "sim max |e_yL| [m]", "bound |e_y| [m]", "sim max |e_y| [m]", "peaks within bounds", "bounds certified (gamma holds)"], inv_rows) if inv_rows else "<p>not computed</p>"}
 <h2>Figures</h2>
 {figs}
+{_campaign_html(campaign)}
+{_suite_html(out, suite_dir)}
 <h2>Rerun</h2>
 <p>Every stage's artefact is in this folder: <code>theta.npz</code> (collection),
 <code>reduction.json</code>, <code>controllers/*.json</code>, <code>runs/*.parquet</code>,
 <code>results.json</code>, <code>reproduce.log</code>. Rerun one stage, e.g.
 <code>lpvlane simulate controllers/lpv_reduced.json --road interchange</code>.</p>
-<h2>Settings</h2><pre>{settings}</pre>
+<h2>Settings (every value used, defaults included)</h2><pre>{settings}</pre>
 <h2>Versions</h2><pre>{vers}</pre>
 </body></html>
 """
