@@ -53,13 +53,14 @@ def test_vertex_theta_schedules_exactly_that_vertex_gain(j_reduced):
     """At theta = vertex p (mapped back), xi = e_p and K = K_p: catches any vertex reordering."""
     red, rd, d, ctrl = j_reduced
     nv = d.vertices_theta.shape[0]
+    n0 = ctrl.outside_count  # the controller object is shared by the session's tests
     for p in range(nv):
         th = d.vertices_theta[p]
         np.testing.assert_allclose(hand_eta(rd, th), d.vertices_eta[p], atol=1e-9)
         xi = ctrl.xi(th)
         np.testing.assert_allclose(xi, np.eye(nv)[p], atol=1e-8)
         np.testing.assert_allclose(ctrl.gain(th), d.gains[p], rtol=1e-7, atol=1e-12)
-    assert ctrl.outside_count == 0
+    assert ctrl.outside_count == n0
 
 
 @PROP
