@@ -59,8 +59,7 @@ def test_design_gives_its_controller(example, tmp_path):
     assert k.shape == (4,) and ctrl.steer(x, theta) == pytest.approx(float(k @ x))
     # the same controller as through controller.json
     path = d.to_json(tmp_path / "c.json")
-    assert verify_controller_json(path)["certified"] if isinstance(
-        verify_controller_json(path), dict) else True
+    assert verify_controller_json(path).certified
     via_file = lpvlane.lateral_controller(path, d.vehicle.steer_max_rad)
     assert np.allclose(via_file.gain(theta), k)
     # design() takes the Reduction, its dict or the file
