@@ -54,6 +54,10 @@ class CertificateError(LpvlaneError, RuntimeError):
     """A controller failed the independent numpy re-verification of its LMI certificate."""
 
 
+class SolverFailure(LpvlaneError, RuntimeError):
+    """Every solver in the list raised an error or returned no usable status (LMI synthesis)."""
+
+
 class OutputError(LpvlaneError, OSError):
     """An output path cannot be written (read-only, wrong kind, locked by another run)."""
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from lpvlane.lpv.membership import Membership
 from lpvlane.lpv.polytope import Box, polytope_from_vertices
-from lpvlane.errors import CertificateError, InfeasibleError, ParameterError
+from lpvlane.errors import CertificateError, InfeasibleError, ParameterError, SolverFailure
 from lpvlane.synthesis.certificate import CertificateReport, certify, gamma_required
 from lpvlane.synthesis.invariant import InvariantEllipsoid, invariant_ellipsoid
 from lpvlane.synthesis.lmi import LmiProblem, SolveOutcome, build_problem
@@ -126,7 +126,7 @@ def _feasible(prob: LmiProblem, A, B, alpha: float, gamma: float, s: SynthesisSe
         warnings.simplefilter("ignore")
         try:
             out = prob.solve(alpha, gamma, search)
-        except Exception:  # noqa: BLE001 - any solver failure counts as "not shown feasible"
+        except SolverFailure:  # every solver failed: "not shown feasible"; a bug still raises
             return False
     if not out.has_values:
         return False

@@ -24,7 +24,7 @@ import cvxpy as cp
 import numpy as np
 from scipy import sparse
 
-from lpvlane.errors import LpvlaneError
+from lpvlane.errors import SolverFailure  # defined in errors.py; re-exported here
 from lpvlane.synthesis.settings import SynthesisSettings
 
 #: CVXPY statuses grouped by what the design does with them.
@@ -32,10 +32,6 @@ STATUS_OK = (cp.OPTIMAL,)
 STATUS_INACCURATE = (cp.OPTIMAL_INACCURATE,)
 STATUS_INFEASIBLE = (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED,
                      cp.UNBOUNDED_INACCURATE)
-
-
-class SolverFailure(LpvlaneError, RuntimeError):
-    """Every solver in the list raised an error or returned no usable status."""
 
 
 @dataclass
