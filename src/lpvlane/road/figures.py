@@ -15,12 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["plot_road", "save_figure_atomic"]
-
-
-def save_figure_atomic(fig: "Figure", path: str | os.PathLike[str], **savefig_kw: object) -> None:
-    """Save ``fig`` to ``path`` atomically (see :func:`lpvlane.atomic.atomic_save_figure`)."""
-    atomic_save_figure(fig, path, **savefig_kw)
+__all__ = ["plot_road"]
 
 
 def plot_road(
@@ -83,5 +78,5 @@ def plot_road(
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, lw=0.3)
     if path is not None:
-        save_figure_atomic(fig, path)  # type: ignore[arg-type]
+        atomic_save_figure(fig, path)  # the one atomic figure writer (lpvlane.atomic)
     return fig  # type: ignore[return-value]
