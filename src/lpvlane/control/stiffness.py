@@ -21,7 +21,11 @@ with slip angles ``alpha_f = delta - (v_y + l_f r) / V_x``, ``alpha_r = (l_r r -
    for the model; on a steady curve this only fixes the understeer combination
    ``l_r w_f - l_f w_r``, transients (``r' != 0``) separate the axles);
 2. ``(l_r r - v_y) / V_x = F_r w_r`` (uses the camera-derived ``v_y``, weighted by its
-   uncertainty; this separates the axles on a steady curve).
+   uncertainty; this separates the axles on a steady curve). Used only in steady cornering
+   (``|r'| <= vy_max_yaw_accel_radps2``) and not on tight bends
+   (``|r| / V_x > vy_max_curvature_1pm``), where the lane estimate of ``v_y`` is biased (lag
+   in transients, the camera's cubic fit on tight bends); there the prior (nominal) fixes the
+   direction regression 1 does not see.
 
 The unknowns are the normalised compliances ``g = w / w_nominal`` (1 at the nominal stiffness),
 estimated by a Kalman filter with a random-walk model (recursive least squares with a bounded
@@ -88,8 +92,9 @@ from lpvlane.vehicle.tyre import TyreParams, axle_cornering_stiffness
  SS_STEPS) = range(22)
 SS_SIZE = 22
 (SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
- SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY) = range(17)
-SP_SIZE = 17
+ SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
+ SP_VY_RDMAX) = range(20)
+SP_SIZE = 20
 
 
 @dataclass(frozen=True)
@@ -108,7 +113,15 @@ class StiffnessSettings:
     speed_min_mps : smallest V_x with an update [m/s], [1, 50].
     sigma_model_rad : std of the slip-angle regression error [rad], (0, 0.1].
     sigma_vy_mps : std of the camera-derived lateral velocity [m/s], (0, 5].
+    sigma_heading_rad : std of the camera's heading error e_psi [rad], [0, 0.1] (enters
+        ``v_y / V_x`` directly).
     use_lateral_velocity : use regression 2 (camera-derived v_y).
+    vy_max_curvature_1pm : regression 2 only while the path curvature ``|r| / V_x`` is below
+        this [1/m], [0, 1] (the camera's cubic fit biases ``e_psi`` like ``kappa^3``: about
+        6e-4 rad on R = 80 m, 5e-3 rad on R = 40 m).
+    vy_max_yaw_accel_radps2 : regression 2 only while ``|r'|`` is below this [rad/s^2],
+        [0, 10] (steady cornering: the lane estimate of ``v_y`` lags in transients, e.g. on a
+        clothoid into a tight bend).
     initial_std_rel : prior and largest std of the normalised compliance [-], (0, 2].
     random_walk_rel : random-walk std of the normalised compliance [1/sqrt(s)], [0, 1].
     bound_low_rel, bound_high_rel : physical bounds relative to nominal, (0, 1] and [1, 10]
@@ -123,7 +136,10 @@ class StiffnessSettings:
     speed_min_mps: float = 5.0
     sigma_model_rad: float = 3e-4
     sigma_vy_mps: float = 0.02
+    sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
+    vy_max_curvature_1pm: float = 0.014
+    vy_max_yaw_accel_radps2: float = 0.01
     initial_std_rel: float = 0.3
     random_walk_rel: float = 0.05
     bound_low_rel: float = 0.3
@@ -142,9 +158,13 @@ class StiffnessSettings:
         check_range("speed_min_mps", self.speed_min_mps, 1.0, 50.0, context=c)
         check_range("sigma_model_rad", self.sigma_model_rad, 0.0, 0.1, low_open=True, context=c)
         check_range("sigma_vy_mps", self.sigma_vy_mps, 0.0, 5.0, low_open=True, context=c)
+        check_range("sigma_heading_rad", self.sigma_heading_rad, 0.0, 0.1, context=c)
         if not isinstance(self.use_lateral_velocity, bool):
             raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
                                  "true or false", c)
+        check_range("vy_max_curvature_1pm", self.vy_max_curvature_1pm, 0.0, 1.0, context=c)
+        check_range("vy_max_yaw_accel_radps2", self.vy_max_yaw_accel_radps2, 0.0, 10.0,
+                    context=c)
         check_range("initial_std_rel", self.initial_std_rel, 0.0, 2.0, low_open=True, context=c)
         check_range("random_walk_rel", self.random_walk_rel, 0.0, 1.0, context=c)
         if not (isinstance(self.bound_low_rel, (int, float)) and self.bound_low_rel <= 1.0):
@@ -200,6 +220,9 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_LOW] = st.bound_low_rel
     p[SP_HIGH] = st.bound_high_rel
     p[SP_USE_VY] = 1.0 if st.use_lateral_velocity else 0.0
+    p[SP_VY_KMAX] = st.vy_max_curvature_1pm
+    p[SP_SIGMA_PSI] = st.sigma_heading_rad
+    p[SP_VY_RDMAX] = st.vy_max_yaw_accel_radps2
     return p
 
 
@@ -315,12 +338,15 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         h1 = -fr * wr0
         y1 = 0.5 * (state[SS_ZA2] + state[SS_ZA2P])
         _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], sig * sig)
-        if params[SP_USE_VY] > 0.5 and lane_valid > 0.5:
+        if (params[SP_USE_VY] > 0.5 and lane_valid > 0.5
+                and abs(state[SS_R2]) <= params[SP_VY_KMAX] * vx
+                and abs(rdot) <= params[SP_VY_RDMAX]):
             # Regression 2: alpha_r = F_r w_r with the camera-derived lateral velocity.
             h1 = fr * wr0
             y2 = 0.5 * (state[SS_ZR2] + state[SS_ZR2P])
             sv = params[SP_SIGMA_VY] / vx
-            _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR], sig * sig + sv * sv)
+            sp = params[SP_SIGMA_PSI]
+            _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR], sig * sig + sv * sv + sp * sp)
         state[SS_UPDATES] += 1.0
     # Fallback and bounds (g is a compliance ratio: stiffness = nominal / g).
     ok = (math.isfinite(state[SS_GF]) and math.isfinite(state[SS_GR])
