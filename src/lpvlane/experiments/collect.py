@@ -212,6 +212,14 @@ def cli_collect(args) -> int:
     th = data["theta"]
     print(f"wrote {args.out}: {len(th)} samples of theta at {st.rate_hz:g} Hz from "
           f"{st.n_roads} highway roads")
-    for name, col in zip(THETA_NAMES, th.T):
-        print(f"  {name:9s} min {col.min():12.4g}  max {col.max():12.4g}  mean {col.mean():12.4g}")
+    from lpvlane.conventions import THETA_UNITS
+
+    print(f"  {'theta':9s} {'min':>10s} {'max':>10s} {'mean':>10s}  unit")
+    for name, unit, col in zip(THETA_NAMES, THETA_UNITS, th.T):
+        # stiffness in kN/rad (and kN s/(m rad)), speeds in m/s and km/h
+        scale, shown = (1e-3, "k" + unit) if unit.startswith("N") else (1.0, unit)
+        extra = (f"  ({3.6 * col.min():.0f}-{3.6 * col.max():.0f} km/h)"
+                 if unit == "m/s" else "")
+        print(f"  {name:9s} {scale * col.min():10.2f} {scale * col.max():10.2f} "
+              f"{scale * col.mean():10.2f}  {shown}{extra}")
     return 0
