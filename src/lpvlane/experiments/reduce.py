@@ -46,11 +46,14 @@ def summary_text(s: dict) -> str:
     for i, (sv, v) in enumerate(zip(s["singular_values"], s["v_m"])):
         mark = "  <- chosen" if i + 1 == s["m"] else ""
         lines.append(f"  {i + 1}  {sv:9.4g}  {v:8.5f}{mark}")
-    lines += ["", "  reconstruction error    max_abs        rms   max_rel"]
+    from lpvlane.conventions import THETA_UNITS
+
+    lines += ["", "  reconstruction error    max_abs        rms   max_rel  unit"]
     err = s["reconstruction_error"]
     for i, nm in enumerate(names):
+        unit = THETA_UNITS[i] if i < len(THETA_UNITS) and len(names) == len(THETA_UNITS) else ""
         lines.append(f"  {nm:>20s}  {err['max_abs'][i]:9.4g}  {err['rms'][i]:9.4g}  "
-                     f"{100 * err['max_rel'][i]:6.2f} %")
+                     f"{100 * err['max_rel'][i]:6.2f} %  {unit}")
     c = s["candidates"]
     full_nd = "n/a" if c["full_nondegenerate"] is None else c["full_nondegenerate"]
     full_ct = "n/a" if c["full_containing"] is None else c["full_containing"]
@@ -58,7 +61,9 @@ def summary_text(s: dict) -> str:
               f"    reduced: C(2^{s['m']}, {s['m'] + 1}) = {c['reduced_total']}, "
               f"non-degenerate {c['reduced_nondegenerate']}, containing all samples "
               f"{c['reduced_containing']}, best outside fraction "
-              f"{c['reduced_best_outside_fraction']}",
+              + (f"{100 * c['reduced_best_outside_fraction']:.1f} %"
+                 if isinstance(c.get("reduced_best_outside_fraction"), (int, float))
+                 else str(c.get("reduced_best_outside_fraction"))),
               f"    full:    C(2^{s['l']}, {s['l'] + 1}) = {c['full_total']}, "
               f"non-degenerate {full_nd}, containing all samples {full_ct}",
               "", "  polytope          vertices     volume   / box   samples outside"]
