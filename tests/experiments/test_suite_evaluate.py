@@ -171,3 +171,18 @@ def test_grip_scale_tightens_the_friction_check(tmp_path):
         load_suite(p)
     p.write_text(SUITE.replace('kph = 60', 'kph = 100'))
     assert len(load_suite(p).scenarios) == 3  # dry grip: the same speed is fine
+
+
+def test_scheduling_and_feedforward_pass_through(tmp_path):
+    from lpvlane.experiments.suite import build_loop
+
+    p = tmp_path / "ff.toml"
+    p.write_text(SUITE.replace('[[scenario]]', '[[scenario]]\nscheduling = "true"\n'
+                                               'feedforward = false'))
+    sc = load_suite(p).scenarios[0]
+    loop, cruise = build_loop({}, sc.spec, 3)
+    assert loop.scheduling == "true" and loop.feedforward is False and not loop.speed_control
+    assert cruise == pytest.approx(60 / 3.6) and loop.camera.seed == 3
+    p.write_text(SUITE.replace('[[scenario]]', '[[scenario]]\nfeedforward = "no"'))
+    with pytest.raises(ConfigError, match=r"scenario 'arc-left'.*feedforward = 'no'"):
+        load_suite(p)

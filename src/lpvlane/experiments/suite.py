@@ -526,7 +526,9 @@ def check_scenarios(suite: Suite, drivable: bool = True) -> None:
             _override(SynthesisSettings(), {**suite.design["synthesis"], **sc.spec["synthesis"]},
                       "synthesis", _ctx(suite.source, sc.name, "synthesis"))
         except LpvlaneError as exc:
-            raise ConfigError(f"{_ctx(suite.source, sc.name)}: {exc}") from None
+            msg = str(exc)
+            raise ConfigError(msg if msg.startswith(suite.source)
+                              else f"{_ctx(suite.source, sc.name)}: {msg}") from None
         if road.length_m <= loop.end_margin_m + 20.0:
             raise ConfigError(f"{_ctx(suite.source, sc.name, 'road')}: road length "
                               f"{road.length_m:.1f} m is too short (end margin "
