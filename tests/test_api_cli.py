@@ -11,7 +11,7 @@ from lpvlane.cli import build_parser, main
 
 
 def test_help_shows_defaults(capsys):
-    for cmd in ("collect", "reduce", "design", "simulate", "reproduce", "plot", "config"):
+    for cmd in ("collect", "reduce", "design", "simulate", "reproduce", "plot"):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
         out = capsys.readouterr().out

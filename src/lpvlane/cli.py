@@ -46,9 +46,16 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
 EXTRAS: dict[str, tuple[str, str]] = {"validate-plant": ("vehiclemodels", "validation")}
 
 #: Commands that may run for minutes: a heartbeat on stderr while they are silent.
-LONG_COMMANDS: tuple[str, ...] = ("collect", "design", "reproduce", "campaign", "validate-plant")
+LONG_COMMANDS: tuple[str, ...] = ("collect", "design", "reproduce", "campaign", "validate-plant",
+                                  "evaluate")
 
-_FMT = argparse.ArgumentDefaultsHelpFormatter
+class _FMT(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` shows each option's default, except the uninformative ones (off flags, None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default in (None, False) or action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
 
 
 def build_parser() -> argparse.ArgumentParser:
