@@ -26,7 +26,12 @@ from lpvlane.synthesis.settings import SynthesisSettings
 from lpvlane.validation import check_choice
 from lpvlane.vehicle.lateral import AffineLPV, theta_from
 
-DESIGN_KINDS: tuple[str, ...] = ("lti", "lpv-full", "lpv-reduced")
+#: The paper's designs (reproduce keeps exactly these).
+PAPER_KINDS: tuple[str, ...] = ("lti", "lpv-full", "lpv-reduced")
+#: Robust designs and baselines of issue #10 (synthesis.baselines).
+ROBUST_KINDS: tuple[str, ...] = ("lpv-reduced-robust", "lpv-full-robust", "lti-robust",
+                                 "lqr-scheduled")
+DESIGN_KINDS: tuple[str, ...] = PAPER_KINDS + ROBUST_KINDS
 #: LTI design speed of the paper: 50 km/h.
 LTI_SPEED_MPS: float = 50.0 / 3.6
 #: Default largest curvature for the invariant set: the interchange's 80 m radius.
@@ -354,17 +359,91 @@ def lti_point(reduction: dict, theta_data: np.ndarray | None = None) -> np.ndarr
     return theta_from(LTI_SPEED_MPS, cf, cr)
 
 
+def attach_delay_margin(d: Design, lpv: AffineLPV, progress=None) -> dict | None:
+    """Certified delay margin of a design's fixed gains over its own vertex set
+    (:func:`lpvlane.synthesis.delay.delay_margin`), stored in ``d.extra["delay_margin"]``.
+
+    Vertex sets with more than ``settings.delay_margin_max_vertices`` vertices get the
+    per-vertex (frozen) margins only (``certified_steps`` None). Returns the dict stored.
+    """
+    from lpvlane.synthesis.delay import delay_margin, vertex_margin_steps
+
+    s = d.settings
+    if s.delay_margin_max_s <= 0:
+        return None
+    dt = 1.0 / s.control_rate_hz
+    steps = max(1, int(round(s.delay_margin_max_s / dt)))
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    K = np.asarray(d.gains, float).reshape(-1, 1, 4)
+    tau = max(s.actuator_time_constant_s, 1e-4)
+    if A.shape[0] > s.delay_margin_max_vertices:
+        vs = vertex_margin_steps(A, B, E, K, steps, dt, tau)
+        out = {"certified_steps": None, "certified_s": None, "vertex_steps": vs,
+               "vertex_min_s": min(vs) * dt, "dt_s": dt, "actuator_tau_s": tau,
+               "max_steps": steps, "X": None, "recheck_max_eig": None,
+               "note": f"{A.shape[0]} vertices > delay_margin_max_vertices: frozen vertices only"}
+    else:
+        out = delay_margin(A, B, E, K, dt_s=dt, actuator_tau_s=tau, max_steps=steps,
+                           state_scale=s.state_scale, solvers=s.solvers,
+                           progress=progress).as_dict()
+    d.extra["delay_margin"] = out
+    return out
+
+
 def design(kind: str, reduction: dict, lpv: AffineLPV, settings: SynthesisSettings | None = None,
            theta_data: np.ndarray | None = None, kappa_max: float | None = DEFAULT_KAPPA_MAX,
-           with_alpha_max: bool = True) -> Design:
-    """Factory: ``kind`` in ``("lti", "lpv-full", "lpv-reduced")`` from a reduction.json dict.
+           with_alpha_max: bool = True, with_delay_margin: bool | None = None) -> Design:
+    """Factory: ``kind`` in :data:`DESIGN_KINDS` from a reduction.json dict.
 
     * ``lti``: one model at 50 km/h and the mean stiffness of the data;
     * ``lpv-full``: the 2^l corners of ``theta_box`` (independent entries, as in the paper);
-    * ``lpv-reduced``: ``polytope.vertices_theta`` of the reduction (any polytope type).
+    * ``lpv-reduced``: ``polytope.vertices_theta`` of the reduction (any polytope type);
+    * ``lpv-reduced-robust``, ``lpv-full-robust``, ``lti-robust``, ``lqr-scheduled``: see
+      :mod:`lpvlane.synthesis.baselines`.
+
+    ``with_delay_margin`` (default: for the robust kinds only, so that the paper's designs
+    stay as fast as before) attaches the certified delay margin (:func:`attach_delay_margin`).
     """
     check_choice("kind", kind, DESIGN_KINDS, context="design")
     s = settings or SynthesisSettings()
+    if kind in ROBUST_KINDS:
+        d = _design_robust_kind(kind, reduction, lpv, s, theta_data, kappa_max, with_alpha_max)
+    else:
+        d = _design_paper(kind, reduction, lpv, s, theta_data, kappa_max, with_alpha_max)
+    if with_delay_margin or (with_delay_margin is None and kind in ROBUST_KINDS):
+        attach_delay_margin(d, lpv)
+    return d
+
+
+def _design_robust_kind(kind, reduction, lpv, s, theta_data, kappa_max, with_alpha_max
+                        ) -> Design:
+    from lpvlane.synthesis import baselines
+
+    sr = s.robust()
+    if kind == "lpv-full-robust":
+        d = _design_paper("lpv-full", reduction, lpv, sr, theta_data, kappa_max, with_alpha_max)
+    elif kind == "lpv-reduced-robust":
+        if theta_data is not None:
+            from lpvlane.synthesis.residual import design_robust
+
+            d = design_robust(reduction, lpv, sr, theta_data, kappa_max=kappa_max,
+                              with_alpha_max=with_alpha_max)
+        else:
+            d = _design_paper("lpv-reduced", reduction, lpv, sr, theta_data, kappa_max,
+                              with_alpha_max)
+    elif kind == "lti-robust":
+        d = baselines.design_lti_robust(reduction, lpv, sr, theta_data, kappa_max,
+                                        with_alpha_max)
+    else:
+        d = baselines.design_lqr_scheduled(reduction, lpv, s, theta_data, kappa_max)
+    d.kind = kind
+    d.extra["settings_used"] = "robust" if kind != "lqr-scheduled" else "lqr"
+    return d
+
+
+def _design_paper(kind: str, reduction: dict, lpv: AffineLPV, s: SynthesisSettings,
+                  theta_data, kappa_max, with_alpha_max) -> Design:
+    """The paper's three designs (unchanged)."""
     norm = reduction.get("normalization") or {}
     offset = np.asarray(norm.get("offset"), float)
     scale = np.asarray(norm.get("scale"), float)

@@ -95,6 +95,29 @@ class SynthesisSettings:
     gamma_backoff : float
         ``max-gamma`` designs at ``gamma_backoff * gamma_max`` (0 < b < 1) to keep a margin.
         Default 0.9.
+    robust_cost_state_weights, robust_cost_input_weight : 4 floats, float
+        LQ weights of the robust designs (``lti-robust``, ``lpv-reduced-robust``,
+        ``lpv-full-robust``; :meth:`robust`). Default ``(0.002, 0.0002, 0.02, 0.0002)`` and 1:
+        the ratios of the LQR that survived 100-150 ms camera latency in
+        ``shared/notes/latency-probe.md`` (Q = diag(1, 0.1, 10, 0.1), R = 500), i.e. lower
+        offset gains and relatively more heading/yaw feedback than the paper's defaults.
+    lqr_state_weights, lqr_input_weight : 4 floats, float
+        Q and R of the ``lqr-scheduled`` baseline. Default ``(1, 0.1, 10, 0.1)`` and 500
+        (the latency probe's LQR).
+    control_rate_hz : float
+        Control rate of the discrete delay-margin model [Hz], [10, 1000]. Default 100 Hz (the
+        loop's default).
+    actuator_time_constant_s : float
+        First-order steering-actuator lag of the delay-margin model [s], [0, 1]. Default 0.05 s,
+        the plant's ``vehicle.steer_time_constant_s`` of bmw_320i: the certified margin is then
+        about the plant that is simulated (issue #10 suggested 0.1 s; a slower actuator can be
+        certified by setting it).
+    delay_margin_max_s : float
+        Upper end of the delay-margin bisection [s], [0, 0.5]; 0 disables the analysis.
+        Default 0.2 s (the LMI grows with the delay line: 25 states at 0.2 s).
+    delay_margin_max_vertices : int
+        Vertex sets larger than this get the per-vertex (frozen) margins only, without the
+        polytopic LMI (its cost grows with vertices x delay states). Default 8.
     """
 
     alpha: float = 0.5
@@ -115,6 +138,14 @@ class SynthesisSettings:
     gamma_search_max: float = 50.0
     bisection_rel_tol: float = 0.05
     gamma_backoff: float = 0.9
+    robust_cost_state_weights: tuple[float, float, float, float] = (0.002, 0.0002, 0.02, 0.0002)
+    robust_cost_input_weight: float = 1.0
+    lqr_state_weights: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 0.1)
+    lqr_input_weight: float = 500.0
+    control_rate_hz: float = 100.0
+    actuator_time_constant_s: float = 0.05
+    delay_margin_max_s: float = 0.2
+    delay_margin_max_vertices: int = 8
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -123,7 +154,8 @@ class SynthesisSettings:
         check_range("gamma", self.gamma, 0.0, 1e3, context=ctx)
         check_choice("objective", self.objective, OBJECTIVES, context=ctx)
         # Tuples may arrive as lists from TOML/JSON: store tuples so the object stays hashable.
-        for name in ("state_scale", "cost_state_weights"):
+        for name in ("state_scale", "cost_state_weights", "robust_cost_state_weights",
+                     "lqr_state_weights"):
             val = tuple(float(v) for v in getattr(self, name))
             if len(val) != 4:
                 raise ParameterError(name, getattr(self, name), "4 numbers (one per state)", ctx)
@@ -157,6 +189,19 @@ class SynthesisSettings:
         check_range("bisection_rel_tol", self.bisection_rel_tol, 1e-6, 0.5, context=ctx)
         check_range("gamma_backoff", self.gamma_backoff, 0.0, 1.0, low_open=True,
                     high_open=True, context=ctx)
+        for name in ("robust_cost_input_weight", "lqr_input_weight"):
+            check_range(name, getattr(self, name), 0.0, 1e12, low_open=True, context=ctx)
+        check_range("control_rate_hz", self.control_rate_hz, 10.0, 1000.0, context=ctx)
+        check_range("actuator_time_constant_s", self.actuator_time_constant_s, 0.0, 1.0,
+                    context=ctx)
+        check_range("delay_margin_max_s", self.delay_margin_max_s, 0.0, 0.5, context=ctx)
+        check_int("delay_margin_max_vertices", self.delay_margin_max_vertices, 0, 1024,
+                  context=ctx)
+
+    def robust(self) -> "SynthesisSettings":
+        """The settings of the robust designs: the robust LQ weights in place of the paper's."""
+        return dataclasses.replace(self, cost_state_weights=self.robust_cost_state_weights,
+                                   cost_input_weight=self.robust_cost_input_weight)
 
     def replace(self, **changes: Any) -> "SynthesisSettings":
         """Validated copy with some fields changed."""

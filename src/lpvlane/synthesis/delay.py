@@ -1,0 +1,189 @@
+"""Certified delay margin of FIXED scheduled gains (discrete augmented polytopic analysis).
+
+Model: :mod:`lpvlane.synthesis.sampled` — vertex models discretised (ZOH) at the control rate
+with the first-order steering actuator and a delay line of ``d`` control periods between the
+computed command and the actuator. With the gains fixed the closed loop
+``A_p(d) = F_p(d) + g [K_p, 0]`` is affine in the convex coordinates (the command enters the
+delay line, whose dynamics do not depend on theta), so a common Lyapunov matrix certifies the
+whole polytope, for any time variation of the scheduling parameters, with one LMI per vertex:
+
+    [[X,          A_p X],
+     [X A_p',     X    ]]  >=  eps |X| I,      X >= I          (X = P^-1, V = z' P z).
+
+(A Schur complement gives ``X - A_p X A_p' > 0``, i.e. ``A_p' P A_p < P``.)
+
+The certified delay margin is ``d_max * T``: the largest integer ``d`` (bisection) for which the
+LMIs are feasible *and* the numpy re-check with the returned ``X`` passes. The per-vertex
+margin (spectral radius of each frozen ``A_p(d)`` below 1, exact for that frozen model) is
+reported beside it. The command computed at ``kT`` acts from ``(k + d) T`` on, held for one
+period: the loop's latency is ``d T`` plus the half period of the hold.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+
+from lpvlane.synthesis.affine import Layout, VarSpec, lmi_expressions
+from lpvlane.synthesis.sampled import SampledModels, sampled_models
+
+
+@dataclass
+class DelayMargin:
+    """Outcome of :func:`delay_margin`.
+
+    Attributes
+    ----------
+    certified_steps, certified_s : polytopic (common-Lyapunov) margin; 0 if not even d = 1.
+    vertex_steps : per-vertex margin (frozen models, spectral radius < 1), list of int.
+    dt_s, actuator_tau_s : control period and actuator lag of the model.
+    X : Lyapunov matrix (original coordinates) at ``certified_steps`` (None if 0).
+    recheck_max_eig : largest eigenvalue of ``A_p X A_p' - X`` relative to ``|X|`` (< 0).
+    solves, wall_s : LMI solves of the bisection and the time taken.
+    """
+
+    certified_steps: int
+    certified_s: float
+    vertex_steps: list[int]
+    dt_s: float
+    actuator_tau_s: float
+    max_steps: int
+    X: np.ndarray | None = None
+    recheck_max_eig: float | None = None
+    solves: int = 0
+    wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"certified_steps": self.certified_steps, "certified_s": self.certified_s,
+                "vertex_steps": list(self.vertex_steps),
+                "vertex_min_s": min(self.vertex_steps) * self.dt_s if self.vertex_steps else None,
+                "dt_s": self.dt_s, "actuator_tau_s": self.actuator_tau_s,
+                "max_steps": self.max_steps,
+                "X": None if self.X is None else np.asarray(self.X).tolist(),
+                "recheck_max_eig": self.recheck_max_eig, "solves": self.solves,
+                "wall_s": self.wall_s}
+
+
+def _models(A, B, E, d: int, dt_s: float, tau_s: float) -> SampledModels:
+    return sampled_models(A, B, E, dt_s=dt_s, delay_steps=d, actuator_tau_s=tau_s,
+                          lookahead_m=0.0, output_scale=(np.inf, np.inf, np.inf, np.inf),
+                          disturbance="phi")
+
+
+def _scale(n: int, state_scale) -> np.ndarray:
+    return np.concatenate([np.asarray(state_scale, float), np.full(n - 4, 0.02)])
+
+
+def recheck_delay(A, B, E, K, d: int, X: np.ndarray, dt_s: float, tau_s: float) -> float:
+    """numpy re-check: largest eigenvalue of ``A_p X A_p' - X`` over the vertices, relative to
+    ``lambda_max(X)``; negative certifies the common Lyapunov function ``z' X^-1 z``."""
+    sm = _models(A, B, E, d, dt_s, tau_s)
+    acl = sm.closed_loop(np.asarray(K, float).reshape(-1, 1, 4))
+    X = 0.5 * (X + X.T)
+    if np.linalg.eigvalsh(X)[0] <= 0:
+        return np.inf
+    worst = max(float(np.linalg.eigvalsh(a @ X @ a.T - X)[-1]) for a in acl)
+    return worst / float(np.linalg.eigvalsh(X)[-1])
+
+
+def vertex_margin_steps(A, B, E, K, max_steps: int, dt_s: float, tau_s: float) -> list[int]:
+    """Per-vertex delay margin in steps: largest d <= max_steps with every smaller d also
+    stable (spectral radius of the frozen augmented closed loop < 1)."""
+    K = np.asarray(K, float).reshape(-1, 1, 4)
+    out = []
+    for p in range(A.shape[0]):
+        best = 0
+        for d in range(1, max_steps + 1):
+            sm = _models(A[p:p + 1], B[p:p + 1], E[p:p + 1], d, dt_s, tau_s)
+            if np.max(np.abs(np.linalg.eigvals(sm.closed_loop(K[p:p + 1])[0]))) >= 1.0:
+                break
+            best = d
+        out.append(best)
+    return out
+
+
+def _lmi_feasible(A, B, E, K, d: int, dt_s: float, tau_s: float, state_scale, solvers,
+                  eps: float) -> np.ndarray | None:
+    """Solve the analysis LMIs at delay d; returns X (original coordinates) or None."""
+    sm = _models(A, B, E, d, dt_s, tau_s)
+    acl = sm.closed_loop(np.asarray(K, float).reshape(-1, 1, 4))
+    n = sm.n
+    ds = _scale(n, state_scale)
+    acl_s = acl * ds[None, None, :] / ds[None, :, None]
+    lay = Layout([VarSpec("X", "sym", n), VarSpec("t", "scalar", 1)])
+    eye2 = np.eye(2 * n)
+
+    def fun(v, par):
+        x = v["X"]
+        tt = v["t"][:, None, None]
+        mats = []
+        for a in acl_s:
+            ax = a[None] @ x
+            mats.append(np.block([[x, ax], [np.swapaxes(ax, 1, 2), x]]) - eps * tt * eye2)
+        mats.append(np.block([[x - np.eye(n)[None] * 0.0, np.zeros((x.shape[0], n, n))],
+                              [np.zeros((x.shape[0], n, n)), tt * np.eye(n) - x]]))
+        return np.stack(mats, axis=1)
+
+    zv = cp.Variable(lay.size)
+    exprs = lmi_expressions(fun, lay, zv, [])
+    tvar = zv[lay.offsets["t"]]
+    xexpr = lmi_expressions(lambda v, p: v["X"][:, None], lay, zv, [])[0]
+    cons = [e >> 0 for e in exprs] + [xexpr >> np.eye(n), tvar <= 1e6]
+    prob = cp.Problem(cp.Minimize(tvar), cons)
+    for solver in solvers:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver=solver)
+        except (cp.SolverError, ValueError, ZeroDivisionError):
+            continue
+        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and zv.value is not None:
+            xs = lay.unpack(np.asarray(zv.value, float)[None])["X"][0]
+            xo = xs * ds[:, None] * ds[None, :]
+            if recheck_delay(A, B, E, K, d, xo, dt_s, tau_s) < 0:
+                return xo
+            return None
+        if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return None
+    return None
+
+
+def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05,
+                 max_steps: int = 30, state_scale=(1.0, 0.5, 0.05, 0.05),
+                 solvers=("CLARABEL", "SCS"), eps: float = 1e-9,
+                 progress=None) -> DelayMargin:
+    """Certified delay margin of the gains K (N, 1, 4) on the vertex models (A, B, E).
+
+    Bisection over the integer delay ``d in [1, max_steps]``, started from the per-vertex
+    margin (an upper bound: the polytopic certificate implies every frozen vertex is stable).
+    ``progress(text)`` is called after every solve when given.
+    """
+    t0 = time.perf_counter()
+    A = np.asarray(A, float)
+    vsteps = vertex_margin_steps(A, B, E, K, max_steps, dt_s, actuator_tau_s)
+    hi = min(vsteps) if vsteps else 0
+    solves = 0
+    best, best_x = 0, None
+    lo = 0
+    # invariant: lo certified (0 = nothing), hi + 1 not certified-able (vertex bound)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        x = _lmi_feasible(A, B, E, K, mid, dt_s, actuator_tau_s, state_scale, solvers, eps)
+        solves += 1
+        if progress is not None:
+            progress(f"delay margin: d = {mid} steps {'certified' if x is not None else 'not'}")
+        if x is not None:
+            lo, best, best_x = mid, mid, x
+        else:
+            hi = mid - 1
+    rec = None
+    if best_x is not None:
+        rec = recheck_delay(A, B, E, K, best, best_x, dt_s, actuator_tau_s)
+    return DelayMargin(certified_steps=best, certified_s=best * dt_s, vertex_steps=vsteps,
+                       dt_s=dt_s, actuator_tau_s=actuator_tau_s, max_steps=max_steps, X=best_x,
+                       recheck_max_eig=rec, solves=solves, wall_s=time.perf_counter() - t0)
