@@ -53,13 +53,22 @@ def j_theta(j_collected):
     return j_collected["theta"]
 
 
+_REDUCTIONS: dict = {}
+
+
+def _reduction(kind, j_dir, j_theta):
+    if kind not in _REDUCTIONS:
+        red = build_reduction(j_theta, m=3, polytope=kind, full_candidates=False,
+                              data_file="theta.npz")
+        path = write_reduction(j_dir / f"reduction-{kind}.json", red)
+        _REDUCTIONS[kind] = (load_reduction(path), read_reduction_dict(path))
+    return _REDUCTIONS[kind]
+
+
 @pytest.fixture(scope="session", params=["tight-simplex", "box"])
 def j_reduction(request, j_dir, j_theta):
     """(Reduction loaded back from reduction.json, its dict) for both polytope kinds."""
-    red = build_reduction(j_theta, m=3, polytope=request.param, full_candidates=False,
-                          data_file="theta.npz")
-    path = write_reduction(j_dir / f"reduction-{request.param}.json", red)
-    return load_reduction(path), read_reduction_dict(path)
+    return _reduction(request.param, j_dir, j_theta)
 
 
 _DESIGNS: dict = {}
@@ -78,10 +87,28 @@ def make_controller(kind, reduction_dict, lpv, vehicle, theta, path):
     return _DESIGNS[key]
 
 
-@pytest.fixture(scope="session")
-def j_reduced(j_reduction, j_lpv, j_vehicle, j_theta, j_dir):
-    """(Reduction, reduction dict, Design, OnlineController) of the lpv-reduced design."""
-    red, rd = j_reduction
+def _reduced(red_rd, j_lpv, j_vehicle, j_theta, j_dir):
+    red, rd = red_rd
     d, ctrl = make_controller("lpv-reduced", rd, j_lpv, j_vehicle, j_theta,
                               j_dir / f"reduced-{rd['polytope']['type']}.json")
     return red, rd, d, ctrl
+
+
+@pytest.fixture(scope="session")
+def j_reduced(j_reduction, j_lpv, j_vehicle, j_theta, j_dir):
+    """(Reduction, reduction dict, Design, OnlineController) of the lpv-reduced design, for the
+    tight simplex and the box."""
+    return _reduced(j_reduction, j_lpv, j_vehicle, j_theta, j_dir)
+
+
+@pytest.fixture(scope="session")
+def j_tight(j_dir, j_theta, j_lpv, j_vehicle):
+    """As ``j_reduced`` for the default polytope (tight simplex) only."""
+    return _reduced(_reduction("tight-simplex", j_dir, j_theta), j_lpv, j_vehicle, j_theta,
+                    j_dir)
+
+
+@pytest.fixture(scope="session")
+def j_box_reduction(j_dir, j_theta):
+    """(Reduction, dict) with the box polytope only."""
+    return _reduction("box", j_dir, j_theta)

@@ -10,10 +10,8 @@ from lpvlane.plant import SimResult
 from lpvlane.sim import run_metrics
 
 
-def test_cli_simulate_writes_the_run_and_prints_its_metrics(j_reduced, j_dir, tmp_path, capsys):
-    red, rd, d, ctrl = j_reduced
-    if d.polytope_type == "box":
-        pytest.skip("one CLI run is enough")
+def test_cli_simulate_writes_the_run_and_prints_its_metrics(j_tight, j_dir, tmp_path, capsys):
+    red, rd, d, ctrl = j_tight
     path = j_dir / f"reduced-{rd['polytope']['type']}.json"
     out = tmp_path / "run.parquet"
     assert main(["simulate", str(path), "--road", "interchange", "--out", str(out)]) == 0

@@ -46,10 +46,8 @@ def test_collected_theta_starts_at_the_static_stiffness(j_collected, j_vehicle, 
 
 
 @pytest.fixture(scope="module")
-def loop_run(j_reduced, j_vehicle, j_tyre):
-    red, rd, d, ctrl = j_reduced
-    if d.polytope_type == "box":
-        pytest.skip("one closed-loop run (tight simplex) is enough")
+def loop_run(j_tight, j_vehicle, j_tyre):
+    red, rd, d, ctrl = j_tight
     sf = ScheduledStateFeedback(ctrl, j_vehicle.steer_max_rad, design="lpv-reduced")
     st = dataclasses.replace(ClosedLoopSettings(), use_true_state=True)
     res = simulate(j_vehicle, j_tyre, interchange(), sf, st, name="join")
@@ -106,10 +104,8 @@ def test_closed_loop_applies_the_designed_scheduled_gain(loop_run, j_vehicle):
     assert np.median(rel) < 0.2
 
 
-def test_true_scheduling_uses_the_plant_readout(j_reduced, j_vehicle, j_tyre):
-    red, rd, d, ctrl = j_reduced
-    if d.polytope_type == "box":
-        pytest.skip("one closed-loop run (tight simplex) is enough")
+def test_true_scheduling_uses_the_plant_readout(j_tight, j_vehicle, j_tyre):
+    red, rd, d, ctrl = j_tight
     sf = ScheduledStateFeedback(ctrl, j_vehicle.steer_max_rad, design="lpv-reduced")
     st = dataclasses.replace(ClosedLoopSettings(), use_true_state=True, scheduling="true",
                              feedforward=False, end_margin_m=45.0)

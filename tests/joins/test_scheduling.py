@@ -132,11 +132,9 @@ def _random_gain_synthesize(A, B, E, s, kind="", with_alpha_max=True):
             "lmi_count": 0, "solver": "test", "status": "test", "objective_value": None}
 
 
-def test_lpv_full_schedules_the_theta_box_corners(j_reduction, j_lpv, j_vehicle, j_theta,
+def test_lpv_full_schedules_the_theta_box_corners(j_box_reduction, j_lpv, j_vehicle, j_theta,
                                                   monkeypatch):
-    red, rd = j_reduction
-    if rd["polytope"]["type"] != "box":
-        pytest.skip("lpv-full is independent of the reduced polytope: run it once")
+    red, rd = j_box_reduction
     monkeypatch.setattr(design_module, "synthesize", _random_gain_synthesize)
     d = design_module.design("lpv-full", rd, j_lpv, SynthesisSettings(), j_theta,
                              with_alpha_max=False)

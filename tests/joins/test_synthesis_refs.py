@@ -51,11 +51,9 @@ def test_design_gamma_required_recomputed_from_the_data(j_reduced, j_lpv, j_thet
     assert d.gamma_holds is bool(worst <= d.gamma)
 
 
-def test_hinf_objective_bounds_the_python_control_norm(j_reduced, j_lpv):
+def test_hinf_objective_bounds_the_python_control_norm(j_tight, j_lpv):
     """objective = 'hinf': the L2 gain varphi -> e_yL of the closed loop <= the LMI bound."""
-    red, rd, *_ = j_reduced
-    if rd["polytope"]["type"] == "box":
-        pytest.skip("one lti design is enough")
+    red, rd, *_ = j_tight
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         d = design("lti", rd, j_lpv, SynthesisSettings(objective="hinf"), with_alpha_max=False)
@@ -93,8 +91,8 @@ def test_invariant_disturbance_direction_is_the_models_b_phi(name):
                                ref, rtol=1e-12, atol=1e-12)
 
 
-def test_invariant_beta_from_b_phi_on_a_fine_grid(j_reduced, j_lpv, j_vehicle, j_theta):
-    red, rd, d, ctrl = j_reduced
+def test_invariant_beta_from_b_phi_on_a_fine_grid(j_tight, j_lpv, j_vehicle, j_theta):
+    red, rd, d, ctrl = j_tight
     lk, kappa, vr = j_vehicle.lookahead_m, 1 / 80.0, (12.0, 31.0)
     inv = invariant_ellipsoid(d.P, d.gains, d.alpha, kappa, vr, lk)
     v = np.linspace(*vr, 4001)
