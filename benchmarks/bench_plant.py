@@ -22,13 +22,15 @@ import time
 import numpy as np
 
 from lpvlane.plant import VehiclePlant
+from lpvlane.plant.model import tyre_lanes
 from lpvlane.plant.commonroad_peer import matched_models, run_peer
 
 DURATION_S, CONTROL_DT_S, SPEED_MPS = 90.0, 0.01, 80 / 3.6
 
 
-def tyre_ns_per_evaluation(c: np.ndarray, n: int = 20000, reps: int = 10) -> tuple[float, float]:
-    """(scalar, four-tyre kernel) ns per tyre evaluation, best of 3."""
+def tyre_ns_per_evaluation(c: np.ndarray, n: int = 20000, reps: int = 10,
+                           lanes: int = 4) -> tuple[float, float]:
+    """(scalar, four-tyre kernel over ``lanes`` lanes) CPU ns per tyre evaluation, best of 3."""
     import numba
 
     from lpvlane.vehicle.tyre import forces_combined4, forces_combined_side
@@ -47,8 +49,9 @@ def tyre_ns_per_evaluation(c: np.ndarray, n: int = 20000, reps: int = 10) -> tup
     @numba.njit
     def four(c, fz, al, ka, reps):  # pragma: no cover - compiled
         s = 0.0
-        fx = np.empty(4)
-        fy = np.empty(4)
+        nl = fz.shape[1]
+        fx = np.empty(nl)
+        fy = np.empty(nl)
         for _ in range(reps):
             for k in range(fz.shape[0]):
                 forces_combined4(c, fz[k], al[k], ka[k], fx, fy)
@@ -56,18 +59,20 @@ def tyre_ns_per_evaluation(c: np.ndarray, n: int = 20000, reps: int = 10) -> tup
         return s
 
     rng = np.random.default_rng(0)
-    fz = rng.uniform(2000.0, 6000.0, (n, 4))
-    al = rng.normal(0.0, 0.05, (n, 4))
-    ka = rng.normal(0.0, 0.02, (n, 4))
+    fz = rng.uniform(2000.0, 6000.0, (n, lanes))
+    al = rng.normal(0.0, 0.05, (n, lanes))
+    ka = rng.normal(0.0, 0.02, (n, lanes))
     out = []
     for fn in (scalar, four):
-        fn(c, fz, al, ka, 1)
+        fn(c, fz[:, :4].copy(), al[:, :4].copy(), ka[:, :4].copy(), 1)
         best = math.inf
         for _ in range(3):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn(c, fz, al, ka, reps)
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
+        # per REAL tyre: the kernel evaluates `lanes` tyres, of which the plant uses 4
         out.append(best / (reps * n * 4) * 1e9)
+    out[1] *= 4.0 / lanes  # ns per evaluated lane
     return out[0], out[1]
 
 
@@ -90,13 +95,15 @@ def main() -> None:
 
     # (a) compiled path, steering rate input as for the peer
     pl = VehiclePlant(veh, tyre, settings)
-    times = []
-    for _ in range(4):
+    times, cpu = [], []
+    for _ in range(6):
         pl.reset(speed_mps=SPEED_MPS)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = pl.simulate((rate, fx), DURATION_S, CONTROL_DT_S)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     t_compiled = min(times[1:])
+    cpu_compiled = min(cpu[1:])
 
     # (b) Python-stepped 100 Hz loop with a P speed hold (angle input through the actuator)
     pl2 = VehiclePlant(veh, tyre, settings.replace(steer_input="angle", log=False))
@@ -115,9 +122,13 @@ def main() -> None:
     err = float(np.max(np.abs(res["yaw_rate_radps"][: n_peer + 1]
                               - peer.result["yaw_rate_radps"])))
     ns_scalar, ns_four = tyre_ns_per_evaluation(tyre.as_array())
+    _, ns_eight = tyre_ns_per_evaluation(tyre.as_array(), lanes=8)
+    lanes = tyre_lanes()
     figures = {
         "duration_s": DURATION_S, "dt_s": settings.dt_s, "control_dt_s": CONTROL_DT_S,
         "integrator": settings.integrator, "lpvlane_compiled_wall_s": t_compiled,
+        "lpvlane_compiled_cpu_s": cpu_compiled, "tyre_lanes": lanes,
+        "tyre_eight_lane_kernel_ns_per_lane": ns_eight,
         "lpvlane_stepped_wall_s": t_stepped, "commonroad_mb_wall_s": t_peer,
         "commonroad_mb_rhs_calls": peer.rhs_calls,
         "commonroad_mb_simulated_s": args.peer_seconds,
@@ -132,13 +143,15 @@ def main() -> None:
     print(f"90 s drive, RK4 at {1 / settings.dt_s:.0f} Hz, controller at {1 / CONTROL_DT_S:.0f} Hz")
     for label, wall in (("compiled loop", t_compiled), ("stepped (py) ", t_stepped)):
         print(f"  lpvlane {label} : {wall:8.3f} s wall  ({DURATION_S / wall:6.0f}x real time)")
+    print(f"  lpvlane compiled loop : {cpu_compiled:8.3f} s CPU   "
+          f"({DURATION_S / cpu_compiled:6.0f}x real time on one core; tyre lanes {lanes})")
     print(f"  CommonRoad MB (LSODA) : {t_peer:8.3f} s wall  ({peer.rhs_calls} rhs calls"
           f" for {args.peer_seconds:g} s)")
     print(f"  ratio MB / lpvlane    : {t_peer / t_compiled:8.1f}x compiled, "
           f"{t_peer / t_stepped:.1f}x stepped")
     print(f"  max |yaw rate difference| on the manoeuvre: {err:.2e} rad/s")
     print(f"  tyre (combined slip)  : {ns_scalar:6.1f} ns scalar, {ns_four:6.1f} ns per tyre in "
-          f"the 4-tyre kernel")
+          f"the kernel over 4 lanes, {ns_eight:6.1f} ns per lane over 8 lanes (CPU time)")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from lpvlane.vehicle.tyre import cornering_stiffness_scalar, forces_combined4
+from lpvlane.plant import _numba_cache  # noqa: F401  (cache stamps cover inlined kernels)
 
 #: State layout.
 STATE_NAMES: tuple[str, ...] = (
@@ -35,13 +36,13 @@ PARAM_NAMES: tuple[str, ...] = (
     "c_roll", "ix_axis", "r_w", "i_w", "steer_max", "steer_rate_max", "tau_steer",
     "brake_front", "drive_front", "drag_coeff", "f_rr", "m_uf", "m_ur", "h_u", "fz_f0", "fz_r0",
     "sigma_y", "sigma_x", "tau_lt", "steer_mode", "v_eps", "min_speed", "max_roll",
-    "max_yaw_rate", "max_sideslip", "g", "relax",
+    "max_yaw_rate", "max_sideslip", "g", "relax", "tyre_lanes",
 )
 N_PARAMS = len(PARAM_NAMES)
 (P_M, P_IZ, P_LF, P_LR, P_TF, P_TR, P_HCG, P_MS, P_HRC, P_HRA, P_KF, P_KR, P_CROLL, P_IXA,
  P_RW, P_IW, P_SMAX, P_SRMAX, P_TAUS, P_BF, P_DF, P_DRAG, P_FRR, P_MUF, P_MUR, P_HU, P_FZF0,
  P_FZR0, P_SIGY, P_SIGX, P_TAULT, P_SMODE, P_VEPS, P_VMIN, P_MAXROLL, P_MAXR, P_MAXBETA, P_G,
- P_RELAX) = range(N_PARAMS)
+ P_RELAX, P_LANES) = range(N_PARAMS)
 
 #: Auxiliary outputs written by :func:`rhs` (readout).
 AUX_NAMES: tuple[str, ...] = (
@@ -53,6 +54,11 @@ AUX_NAMES: tuple[str, ...] = (
 N_AUX = len(AUX_NAMES)
 A_FZ, A_ALPHA, A_KAPPA, A_FX, A_FY = 0, 4, 8, 12, 16
 A_AX, A_AY, A_CF, A_CR, A_SRATE = 20, 21, 22, 23, 24
+#: Lanes of the four-tyre call: the readout is followed by a scratch block of 5 x LANES_MAX
+#: (F_z, alpha, kappa, F_x, F_y per lane); allocate ``aux`` with AUX_SIZE entries.
+LANES_MAX = 8
+A_LANES = N_AUX
+AUX_SIZE = N_AUX + 5 * LANES_MAX
 
 #: Status codes returned by the integrators.
 OK, ERR_SPEED, ERR_NONFINITE, ERR_ROLL, ERR_YAW, ERR_SIDESLIP = 0, 1, 2, 3, 4, 5
@@ -175,8 +181,25 @@ def rhs(x: np.ndarray, u_steer: float, u_fx: float, p: np.ndarray, c: np.ndarray
             dx[S_KAPPA + i] = 0.0
         aux[A_ALPHA + i] = alpha
         aux[A_KAPPA + i] = kappa
-    forces_combined4(c, aux[A_FZ:A_FZ + 4], aux[A_ALPHA:A_ALPHA + 4],
-                     aux[A_KAPPA:A_KAPPA + 4], aux[A_FX:A_FX + 4], aux[A_FY:A_FY + 4])
+    # The four tyres in one vectorised call over ``nl`` lanes: 4, or 8 (the wheels twice) where
+    # LLVM vectorises 8 doubles at a time (AVX-512), which leaves a 4-trip loop scalar; see
+    # tyre_lanes() in lpvlane.plant.model. The extra lanes are copies and are discarded.
+    nl = int(p[P_LANES])
+    lz = A_LANES
+    la = lz + LANES_MAX
+    lk = la + LANES_MAX
+    lx = lk + LANES_MAX
+    ly = lx + LANES_MAX
+    for i in range(nl):
+        j = i & 3
+        aux[lz + i] = aux[A_FZ + j]
+        aux[la + i] = aux[A_ALPHA + j]
+        aux[lk + i] = aux[A_KAPPA + j]
+    forces_combined4(c, aux[lz:lz + nl], aux[la:la + nl], aux[lk:lk + nl], aux[lx:lx + nl],
+                     aux[ly:ly + nl])
+    for i in range(4):
+        aux[A_FX + i] = aux[lx + i]
+        aux[A_FY + i] = aux[ly + i]
     for i in range(4):
         front = i < 2
         side = 1.0 if (i % 2) == 0 else -1.0
@@ -322,12 +345,12 @@ def simulate_open_loop(x: np.ndarray, steer: np.ndarray, fx: np.ndarray, n_sub: 
     start of control step k (row 0 = initial). Returns ``(status, control_steps_done)``.
     """
     work = np.empty((6, x.shape[0]))
-    aux = np.empty(N_AUX)
+    aux = np.zeros(AUX_SIZE)
     dxs = np.empty(x.shape[0])
     ns = x.shape[0]
     readout(x, steer[0], fx[0], p, c, dxs, aux)
     log[0, :ns] = x
-    log[0, ns:] = aux
+    log[0, ns:] = aux[:N_AUX]
     for k in range(steer.shape[0]):
         status, _ = integrate(x, steer[k], fx[k], n_sub, dt, method, p, c, work, aux)
         if status != OK:
@@ -335,5 +358,22 @@ def simulate_open_loop(x: np.ndarray, steer: np.ndarray, fx: np.ndarray, n_sub: 
         kn = k + 1 if k + 1 < steer.shape[0] else k
         readout(x, steer[kn], fx[kn], p, c, dxs, aux)
         log[k + 1, :ns] = x
-        log[k + 1, ns:] = aux
+        log[k + 1, ns:] = aux[:N_AUX]
     return OK, steer.shape[0]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def time_tyre_lanes(c: np.ndarray, nl: int, reps: int) -> float:
+    """``reps`` four-tyre calls over ``nl`` lanes on varying slips (for ``tyre_lanes``)."""
+    lanes = np.empty((5, LANES_MAX))
+    for i in range(LANES_MAX):
+        lanes[0, i] = 3000.0 + 200.0 * (i & 3)
+        lanes[1, i] = 0.01 * ((i & 3) - 1.5)
+        lanes[2, i] = 0.002 * ((i & 3) - 1.5)
+    s = 0.0
+    for r in range(reps):
+        lanes[1, 0] = 1e-6 * (r & 15)
+        forces_combined4(c, lanes[0, :nl], lanes[1, :nl], lanes[2, :nl], lanes[3, :nl],
+                         lanes[4, :nl])
+        s += lanes[3, 0] + lanes[4, 1]
+    return s

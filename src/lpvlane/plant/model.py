@@ -9,6 +9,8 @@ into a :class:`~lpvlane.plant.result.SimResultBuilder` and turns kernel status c
 from __future__ import annotations
 
 import math
+import os
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -24,6 +26,40 @@ from lpvlane.vehicle.params import VehicleParams, load_vehicle
 from lpvlane.vehicle.tyre import TyreParams, load_tyre
 
 WHEELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
+
+
+_LANES: list[int] = []
+
+
+def tyre_lanes() -> int:
+    """Lanes (4 or 8) of the plant's four-tyre call, the faster on this machine.
+
+    ``forces_combined4`` loops over a run-time number of lanes so that LLVM vectorises it; on
+    AVX-512 hosts it may pick 8 doubles per vector, and a 4-trip loop then runs in the scalar
+    remainder (3.4x slower on the development machine, an AMD EPYC znver4). The plant then
+    evaluates the four wheels twice in 8 lanes (identical results, extra lanes discarded).
+    Chosen once per process by timing both (CPU time, ~5 ms); ``LPVLANE_TYRE_LANES=4|8``
+    overrides.
+    """
+    if _LANES:
+        return _LANES[0]
+    env = os.environ.get("LPVLANE_TYRE_LANES", "")
+    if env:
+        if env not in ("4", "8"):
+            raise ParameterError("LPVLANE_TYRE_LANES", env, "4 or 8")
+        _LANES.append(int(env))
+        return _LANES[0]
+    from lpvlane.vehicle.tyre import load_tyre
+
+    c = load_tyre().as_array()
+    times = {}
+    for nl in (4, 8, 4, 8):
+        t0 = time.process_time()
+        K.time_tyre_lanes(c, nl, 2000)
+        dt = time.process_time() - t0
+        times[nl] = min(dt, times.get(nl, math.inf))
+    _LANES.append(8 if times[8] < 0.8 * times[4] else 4)
+    return _LANES[0]
 
 
 def pack_params(veh: VehicleParams, tyre: TyreParams, settings: PlantSettings) -> np.ndarray:
@@ -59,6 +95,7 @@ def pack_params(veh: VehicleParams, tyre: TyreParams, settings: PlantSettings) -
         "v_eps": settings.slip_speed_floor_mps, "min_speed": settings.min_speed_mps,
         "max_roll": settings.max_abs_roll_rad, "max_yaw_rate": settings.max_abs_yaw_rate_radps,
         "max_sideslip": settings.max_abs_sideslip_rad, "g": g, "relax": 1.0 if relax else 0.0,
+        "tyre_lanes": float(tyre_lanes()),
     }
     for name, value in vals.items():
         p[K.PARAM_NAMES.index(name)] = value
@@ -137,7 +174,7 @@ class VehiclePlant:
         self._c = tyre.as_array()
         self._method = 0 if settings.integrator == "rk4" else 1
         self._work = np.zeros((6, K.N_STATES))
-        self._aux = np.zeros(K.N_AUX)
+        self._aux = np.zeros(K.AUX_SIZE)
         self._dx = np.zeros(K.N_STATES)
         self._x = np.zeros(K.N_STATES)
         self._t = 0.0

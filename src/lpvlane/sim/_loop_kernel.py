@@ -24,6 +24,7 @@ from lpvlane.control.feedforward import curvature_at, feedforward_reference
 from lpvlane.control.stiffness import stiffness_estimator_step
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
+from lpvlane.plant import _numba_cache  # noqa: F401  (cache stamps cover inlined kernels)
 from lpvlane.road import _kernel as RK
 
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
