@@ -21,7 +21,7 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
     "reduce": ("lpvlane.experiments.reduce", "cli_reduce",
                "PCA reduction of theta and polytope construction"),
     "design": ("lpvlane.experiments.design", "cli_design",
-               "LMI synthesis of a controller (lti, lpv-full, lpv-reduced)"),
+               "LMI synthesis of a controller (lti, lpv-full, lpv-reduced, robust designs, baselines)"),
     "simulate": ("lpvlane.experiments.simulate", "cli_simulate",
                  "closed-loop simulation of a controller.json on a road"),
     "reproduce": ("lpvlane.cli", "cmd_reproduce",
@@ -33,6 +33,8 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
                        "(needs the extra lpvlane[validation])"),
     "plot": ("lpvlane.experiments.plot", "cli_plot",
              "plot one or more runs (e_y, heading, steering, speed, roll, scheduling)"),
+    "report": ("lpvlane.cli", "cmd_report",
+               "rebuild report.html of a reproduce folder (with campaign.json and a suite)"),
     "config": ("lpvlane.experiments.config", "cli_config",
                "check a config file and print the effective settings (or the key reference)"),
     "evaluate": ("lpvlane.experiments.suite_run", "cli_evaluate",
@@ -100,7 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("design")
     p.add_argument("reduction", help="reduction.json from `lpvlane reduce`")
     p.add_argument("--out", default="controller.json", help="output controller file (.json)")
-    p.add_argument("--design", default="lpv-reduced", choices=["lti", "lpv-full", "lpv-reduced"])
+    from lpvlane.synthesis.design import DESIGN_KINDS  # the one list of design names
+
+    p.add_argument("--design", default="lpv-reduced", choices=list(DESIGN_KINDS))
     p.add_argument("--theta", default=None, help="theta.npz for the gamma check (default: "
                    "the data file named in reduction.json)")
     p.add_argument("--config", default=None,
@@ -126,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None,
                    help="TOML config overriding the defaults (docs/config.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
+    p.add_argument("--suite", default=None, metavar="DIR",
+                   help="output folder of `lpvlane evaluate` to link in the report")
 
     p = add("campaign")
     p.add_argument("reproduce_dir", help="output folder of `lpvlane reproduce`")
@@ -159,6 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     add("presets")
 
+    p = add("report")
+    p.add_argument("reproduce_dir", help="output folder of `lpvlane reproduce`")
+    p.add_argument("--suite", default=None, metavar="DIR",
+                   help="output folder of `lpvlane evaluate` to link (default: DIR/suite)")
+
     p = add("config")
     p.add_argument("--config", default=None, help="TOML file to check (default: the defaults)")
     p.add_argument("--markdown", action="store_true",
@@ -181,7 +192,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     prog = _HeartbeatProgress(not args.no_progress)
     try:
         # The report is built in the run's staging folder, before it is swapped in.
-        results = reproduce(st, args.out, prog, finish=build_report)
+        suite = getattr(args, "suite", None)
+        results = reproduce(st, args.out, prog,
+                            finish=lambda d: build_report(d, suite_dir=suite))
         page = Path(args.out) / "report.html"
     finally:
         prog.close()
@@ -198,6 +211,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         warn = polytope_warning(name, m)
         if warn:
             print(f"warning: {warn}", file=sys.stderr)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Rebuild figures and report.html from a reproduce folder's artefacts."""
+    from lpvlane.report.build import build_report
+
+    page = build_report(args.reproduce_dir, suite_dir=args.suite)
+    print(f"wrote {page}")
     return 0
 
 
@@ -250,7 +272,7 @@ def _HeartbeatProgress(enabled: bool):
             self.heartbeat = _Heartbeat("reproduce", enabled=enabled, stream=self.stream)
 
         def say(self, text: str) -> None:
-            self.heartbeat.touch(text.removesuffix(" ...") if text.endswith("...") else None)
+            self.heartbeat.touch(f"reproduce, last step: {' '.join(text.split())[:70]}")
             super().say(text)
 
         def close(self) -> None:
@@ -331,7 +353,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         handler = getattr(importlib.import_module(module), func)
         if args.command in LONG_COMMANDS and args.command != "reproduce":
             beat = _Heartbeat(args.command, enabled=not getattr(args, "no_progress", False))
-        return int(handler(args) or 0)
+        status = int(handler(args) or 0)
+        if args.command == "campaign" and status == 0:
+            _refresh_report(args.reproduce_dir)
+        return status
     except LpvlaneError as exc:
         # Our own errors carry a diagnosis; show it without a traceback.
         print(f"lpvlane {args.command}: error: {_one_line(exc)}", file=sys.stderr)
@@ -354,6 +379,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if beat is not None:
             beat.close()
+
+
+def _refresh_report(reproduce_dir: str) -> None:
+    """After ``campaign``: rebuild the folder's report so the campaign table appears in it."""
+    from pathlib import Path
+
+    if (Path(reproduce_dir) / "report.html").exists():
+        from lpvlane.report.build import build_report
+
+        print(f"updated {build_report(reproduce_dir)} (campaign table)")
 
 
 def _one_line(exc: BaseException) -> str:

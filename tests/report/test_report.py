@@ -133,3 +133,13 @@ def test_cli_simulate_refuses_to_overwrite_and_warns(report_dir, tmp_path, capsy
     m = json.loads((report_dir / "results.json").read_text())["runs"]["lpv_reduced"]
     if m["samples_outside_polytope"] > 0:
         assert "left the polytope" in text.err
+
+
+def test_cli_report_checks_the_suite_folder_first(report_dir, tmp_path, capsys):
+    before = (report_dir / "report.html").stat().st_mtime_ns
+    assert main(["report", str(report_dir), "--suite", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err
+    assert "suite folder" in err and err.count("\n") == 1
+    assert (report_dir / "report.html").stat().st_mtime_ns == before
+    assert main(["report", str(tmp_path / "empty")]) == 2
+    assert "results.json" in capsys.readouterr().err

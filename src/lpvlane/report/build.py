@@ -85,6 +85,7 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Pa
     if not res_path.exists():
         raise ConfigError(f"{res_path} not found: run `lpvlane reproduce --out {out}` first")
     results = json.loads(res_path.read_text())
+    suite = find_suite(out, suite_dir)  # a wrong --suite fails before any drawing
     sims = {}
     for name in results.get("runs", {}):
         p = out / "runs" / f"{name}.parquet"
@@ -131,5 +132,4 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Pa
             campaign = json.loads((out / "campaign.json").read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise ConfigError(f"{out / 'campaign.json'}: unreadable ({exc})") from None
-    suite = find_suite(out, suite_dir)
     return write_report(out, results, figures, campaign=campaign, suite_dir=suite)

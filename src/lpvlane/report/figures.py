@@ -95,9 +95,15 @@ def plot_signal(runs: Mapping[str, SimResult], column: str, ylabel: str, path: s
     _shade_curve(ax, _curve_span(next(iter(runs.values()))))
     for name, res in runs.items():
         _line(ax, name, res["s_m"], scale * res[column])
-    if limit is not None:
-        for sgn in (-1, 1):
-            ax.axhline(sgn * scale * limit, color="k", ls=":", lw=0.8)
+    peak = max(float(np.max(np.abs(scale * r[column]))) for r in runs.values())
+    if limit is not None and np.isfinite(limit):
+        if peak >= 0.3 * abs(scale * limit):
+            for sgn in (-1, 1):
+                ax.axhline(sgn * scale * limit, color="k", ls=":", lw=0.8)
+        else:  # the runs stay far inside: zoom on them and say where the limit is
+            ax.set_ylim(-1.25 * peak, 1.25 * peak)
+            ax.text(0.01, 0.02, f"lane marking at +-{scale * limit:.2f} (outside this view)",
+                    transform=ax.transAxes, fontsize=8, color="0.3")
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("arc length s [m]")
     ax.set_ylabel(ylabel)

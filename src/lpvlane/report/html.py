@@ -162,7 +162,33 @@ def _suite_html(out: Path, suite_dir: Path | None) -> str:
                f"{' ...' if len(files) > 20 else ''}</p>") if files else ""
     return (f"<h2>Scenario suite</h2><p>Scenario-suite results in "
             f"<code>{html.escape(str(rel))}</code>:</p><ul>{items or '<li>no page</li>'}</ul>"
-            + listing)
+            + _suite_summary_html(suite_dir / "summary.json") + listing)
+
+
+def _suite_summary_html(path: Path) -> str:
+    """The per-controller scalars of a suite's summary.json (``lpvlane evaluate``), if any."""
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return ""
+    if not isinstance(summary, dict):
+        return ""
+    head = (f"<p>Suite <b>{html.escape(str(summary.get('suite', '')))}</b>: "
+            f"{html.escape(str(summary.get('scenarios', '?')))} scenarios, "
+            f"{html.escape(str(summary.get('rows', '?')))} runs, "
+            f"{len(summary.get('failures') or [])} failures.</p>")
+    ctrls = summary.get("controllers")
+    if not isinstance(ctrls, dict) or not ctrls:
+        return head
+    keys: list[str] = []
+    for stats in ctrls.values():
+        if isinstance(stats, dict):
+            keys += [k for k, v in stats.items() if k not in keys and
+                     isinstance(v, (int, float, str, bool)) or v is None and k not in keys]
+    keys = keys[:10]
+    rows = [[html.escape(str(c))] + [_fmt(st.get(k), "{:.4g}") if isinstance(st, dict) else ""
+                                     for k in keys] for c, st in ctrls.items()]
+    return head + _table(["controller"] + [html.escape(k) for k in keys], rows)
 
 
 def write_report(out_dir: str | Path, results: dict, figures: dict[str, str],
@@ -254,7 +280,8 @@ roll and load transfer), checked against CommonRoad's multi-body model
 <code>reduction.json</code>, <code>controllers/*.json</code>, <code>runs/*.parquet</code>,
 <code>results.json</code>, <code>reproduce.log</code>. Rerun one stage, e.g.
 <code>lpvlane simulate controllers/lpv_reduced.json --road interchange</code>.</p>
-<h2>Settings (every value used, defaults included)</h2><pre>{settings}</pre>
+<h2>Settings</h2><details><summary>every value used, defaults included (the synthesis
+values are those of the designs)</summary><pre>{settings}</pre></details>
 <h2>Versions</h2><pre>{vers}</pre>
 </body></html>
 """
