@@ -3,11 +3,13 @@
 The camera gives e_y, e_psi, e_yL, e_psiL and curvature at its own rate; the controller needs the
 state at every control step and the rate ``de_y``, which no sensor measures. Between frames the
 estimate is propagated with the lane kinematics of :mod:`lpvlane.conventions`
-(``e_psi' = r - V_x kappa``, ``e_y' = de_y``, ``e_yL' = de_y + L r + V_x (e_psiL - e_psi)``); at
-each new frame the positions are corrected and ``de_y`` is updated by an alpha-beta filter
-(``de_y += beta/T (e_y,meas - e_y,pred)``, T the capture interval). With beta = 0 the rate comes
-from the yaw-rate and heading terms only; the default pair is critically damped for a 20 Hz
-camera.
+(``e_psi' = r - V_x kappa``, ``e_y' = de_y``, ``e_yL' = de_y + L r + V_x (e_psiL - e_psi)``) and,
+with the IMU's lateral acceleration (``use_lateral_acceleration``, default on),
+``de_y' = a_y - V_x^2 kappa`` (from ``de_y = v_y + V_x e_psi`` and ``v_y' = a_y - r V_x`` at
+constant V_x); without it ``de_y`` is held between frames. At each new frame the positions are
+corrected and ``de_y`` is updated by an alpha-beta filter
+(``de_y += beta/T (e_y,meas - e_y,pred)``, T the capture interval). The default pair is
+critically damped for a 20 Hz camera.
 
 Latency compensation
 --------------------
@@ -21,16 +23,20 @@ buffered odometry. With ``tau = 0`` this is exactly the plain alpha-beta filter.
 
 Numba kernel (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
 -------------------------------------------------------------------------
-``lane_estimator_step(state, hist, params, dt_s, yaw_rate_radps, speed_mps, f_valid, f_time_s,
-f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, out)`` (returns None; writes ``out`` (4,) =
-``[e_yL, de_y, e_psi, r]``). All float64:
+``lane_estimator_update(state, hist, params, dt_s, yaw_rate_radps, speed_mps, ay_mps2, f_valid,
+f_time_s, f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, out)`` (returns None; writes ``out`` (4,) =
+``[e_yL, de_y, e_psi, r]``); ``ay_mps2`` is the IMU lateral acceleration [m/s^2] (used when
+``params[LP_USE_AY] = 1``; NaN = not available, ``de_y`` held). ``lane_estimator_step`` (the
+same without ``ay_mps2``) is the first version's signature, kept for callers that have no a_y.
+All float64:
 
 * ``state`` (LS_SIZE,): ``[e_y, de_y, e_psi, e_yL, e_psiL - e_psi, kappa, last frame capture
   time (NaN = none), initialised (0/1), step counter k, frames fused]``
   (indices ``LS_EY .. LS_NFRAMES``); create with :func:`lane_estimator_state`.
 * ``hist`` (n_hist, HIST_COLS): ring buffer, row ``k % n_hist`` =
-  ``[r, V_x, e_y, de_y, e_psi, e_yL]`` of step k; create with :func:`lane_estimator_history`.
-* ``params`` (LP_SIZE,): ``[lookahead_m, alpha, beta, assumed latency_s]``
+  ``[r, V_x, e_y, de_y, e_psi, e_yL, a_y]`` of step k; create with
+  :func:`lane_estimator_history`.
+* ``params`` (LP_SIZE,): ``[lookahead_m, alpha, beta, assumed latency_s, use a_y (0/1)]``
   (:func:`lane_estimator_params`).
 * ``f_valid`` 1.0 for a valid frame (0.0 none/invalid); a frame is fused once (its capture time
   ``f_time_s`` differs from the last fused one).
@@ -44,15 +50,16 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lpvlane.errors import ParameterError
 from lpvlane.validation import check_range
 
 # --- state layout --------------------------------------------------------------------------
 LS_EY, LS_DEY, LS_EPSI, LS_EYL, LS_DPSIL, LS_KAPPA, LS_LAST_T, LS_INIT, LS_K, LS_NFRAMES = range(10)
 LS_SIZE = 10
-H_R, H_VX, H_EY, H_DEY, H_EPSI, H_EYL = range(6)
-HIST_COLS = 6
-LP_LOOKAHEAD, LP_ALPHA, LP_BETA, LP_LATENCY = range(4)
-LP_SIZE = 4
+H_R, H_VX, H_EY, H_DEY, H_EPSI, H_EYL, H_AY = range(7)
+HIST_COLS = 7
+LP_LOOKAHEAD, LP_ALPHA, LP_BETA, LP_LATENCY, LP_USE_AY = range(5)
+LP_SIZE = 5
 
 
 @dataclass(frozen=True)
@@ -63,14 +70,19 @@ class EstimatorSettings:
     ----------
     alpha : position correction gain at a frame [-], (0, 1].
     beta : rate correction gain at a frame [-], [0, 2].
+    use_lateral_acceleration : propagate ``de_y`` with the IMU's a_y between frames.
     """
 
     alpha: float = 0.7
     beta: float = 0.25
+    use_lateral_acceleration: bool = True
 
     def __post_init__(self) -> None:
         check_range("alpha", self.alpha, 0.0, 1.0, low_open=True, context="EstimatorSettings")
         check_range("beta", self.beta, 0.0, 2.0, context="EstimatorSettings")
+        if not isinstance(self.use_lateral_acceleration, bool):
+            raise ParameterError("use_lateral_acceleration", self.use_lateral_acceleration,
+                                 "true or false", "EstimatorSettings")
 
 
 def lane_estimator_state() -> np.ndarray:
@@ -88,21 +100,29 @@ def lane_estimator_history(latency_s: float, dt_s: float) -> np.ndarray:
 
 def lane_estimator_params(lookahead_m: float, settings: EstimatorSettings,
                           latency_s: float = 0.0) -> np.ndarray:
-    """Kernel parameter vector ``[lookahead_m, alpha, beta, latency_s]``."""
+    """Kernel parameter vector ``[lookahead_m, alpha, beta, latency_s, use a_y]``."""
     check_range("latency_s", latency_s, 0.0, 1.0, context="lane estimator (assumed latency)")
-    return np.array([float(lookahead_m), settings.alpha, settings.beta, float(latency_s)])
+    return np.array([float(lookahead_m), settings.alpha, settings.beta, float(latency_s),
+                     1.0 if settings.use_lateral_acceleration else 0.0])
 
 
 @numba.njit(cache=True)
 def _propagate(h: np.ndarray, j: int, e_y: float, de_y: float, e_psi: float, e_yl: float,
                kappa: float, dpsi_l: float, lookahead: float, dt: float) -> None:
-    """Advance (e_y, de_y, e_psi, e_yL) over ``dt`` with the odometry of row ``j``; store it."""
+    """Advance (e_y, de_y, e_psi, e_yL) over ``dt`` with the odometry of row ``j``; store it.
+
+    ``h[j, H_AY]`` NaN holds ``de_y``; else ``de_y' = a_y - V_x^2 kappa``.
+    """
     r = h[j, H_R]
     vx = h[j, H_VX]
+    ay = h[j, H_AY]
     h[j, H_EPSI] = e_psi + (r - vx * kappa) * dt
     h[j, H_EY] = e_y + de_y * dt
     h[j, H_EYL] = e_yl + (de_y + lookahead * r + vx * dpsi_l) * dt
-    h[j, H_DEY] = de_y
+    if math.isnan(ay):
+        h[j, H_DEY] = de_y
+    else:
+        h[j, H_DEY] = de_y + (ay - vx * vx * kappa) * dt
 
 
 @numba.njit(cache=True)
@@ -110,6 +130,17 @@ def lane_estimator_step(state: np.ndarray, hist: np.ndarray, params: np.ndarray,
                         yaw_rate_radps: float, speed_mps: float, f_valid: float, f_time_s: float,
                         f_e_y: float, f_e_psi: float, f_e_yl: float, f_e_psil: float,
                         f_kappa: float, out: np.ndarray) -> None:
+    """:func:`lane_estimator_update` without a lateral acceleration (``de_y`` held)."""
+    lane_estimator_update(state, hist, params, dt_s, yaw_rate_radps, speed_mps, math.nan,
+                          f_valid, f_time_s, f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, out)
+
+
+@numba.njit(cache=True)
+def lane_estimator_update(state: np.ndarray, hist: np.ndarray, params: np.ndarray, dt_s: float,
+                          yaw_rate_radps: float, speed_mps: float, ay_mps2: float,
+                          f_valid: float, f_time_s: float, f_e_y: float, f_e_psi: float,
+                          f_e_yl: float, f_e_psil: float, f_kappa: float,
+                          out: np.ndarray) -> None:
     """One control step of the lane-state estimator (see the module docstring for layouts)."""
     n_hist = hist.shape[0]
     lk = params[LP_LOOKAHEAD]
@@ -117,6 +148,7 @@ def lane_estimator_step(state: np.ndarray, hist: np.ndarray, params: np.ndarray,
     j = k % n_hist
     hist[j, H_R] = yaw_rate_radps
     hist[j, H_VX] = speed_mps
+    hist[j, H_AY] = ay_mps2 if params[LP_USE_AY] > 0.5 else math.nan
     init = state[LS_INIT] > 0.5
     if init:
         _propagate(hist, j, state[LS_EY], state[LS_DEY], state[LS_EPSI], state[LS_EYL],
@@ -213,19 +245,21 @@ class LaneStateEstimator:
         return int(self.state[LS_NFRAMES])
 
     def update(self, t_s: float, dt_s: float, frame, yaw_rate_radps: float,
-               speed_mps: float) -> np.ndarray:
+               speed_mps: float, ay_mps2: float = math.nan) -> np.ndarray:
         """Advance by ``dt_s`` and fuse ``frame`` (a LaneMeasurement) if it is new.
 
-        ``t_s`` is kept for the call signature (the kernel counts steps). Returns the state
-        estimate ``[e_yL, de_y, e_psi, r]`` (a new array).
+        ``t_s`` is kept for the call signature (the kernel counts steps); ``ay_mps2`` is the
+        IMU lateral acceleration (NaN: not available). Returns the state estimate
+        ``[e_yL, de_y, e_psi, r]`` (a new array).
         """
         if frame is not None and frame.valid:
-            lane_estimator_step(self.state, self.hist, self.params, float(dt_s),
-                                float(yaw_rate_radps), float(speed_mps), 1.0, float(frame.time_s),
-                                float(frame.e_y), float(frame.e_psi), float(frame.e_yL),
-                                float(frame.e_psiL), float(frame.curvature), self._out)
+            lane_estimator_update(self.state, self.hist, self.params, float(dt_s),
+                                  float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 1.0,
+                                  float(frame.time_s), float(frame.e_y), float(frame.e_psi),
+                                  float(frame.e_yL), float(frame.e_psiL), float(frame.curvature),
+                                  self._out)
         else:
-            lane_estimator_step(self.state, self.hist, self.params, float(dt_s),
-                                float(yaw_rate_radps), float(speed_mps), 0.0, math.nan,
-                                0.0, 0.0, 0.0, 0.0, 0.0, self._out)
+            lane_estimator_update(self.state, self.hist, self.params, float(dt_s),
+                                  float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 0.0,
+                                  math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self._out)
         return self._out.copy()

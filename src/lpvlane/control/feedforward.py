@@ -56,11 +56,13 @@ class FeedforwardSettings:
     Attributes
     ----------
     preview_s : extra preview time of the curvature [s], [0, 2] (the curvature is read
-        ``V_x (assumed latency + preview_s)`` ahead of the camera's capture point).
+        ``V_x (assumed latency + preview_s)`` ahead of the camera's capture point). Default
+        0.15 s: best of 0 / 0.1 / 0.15 / 0.2 / 0.3 s on 100 km/h R 600 m and 130 km/h
+        R 1000 m (RMS e_y 0.5 mm vs 5 mm at 0.3 s), within 1 mm of the best on the interchange.
     max_preview_m : cap of the preview distance [m], [0, 100] (inside the camera's view).
     """
 
-    preview_s: float = 0.3
+    preview_s: float = 0.15
     max_preview_m: float = 30.0
 
     def __post_init__(self) -> None:

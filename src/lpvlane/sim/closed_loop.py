@@ -301,7 +301,7 @@ def simulate(
                     f"latency_s = {st.camera.latency_s:g})", t)
             r_meas = imu.measure(ro.yaw_rate_radps)
             vx = ro.vx_mps  # > min_speed_mps > 0, guaranteed by the plant
-            x_hat = est.update(t, dt, frame, r_meas, vx)
+            x_hat = est.update(t, dt, frame, r_meas, vx, ro.ay_mps2)
             de_y_true = ro.vy_mps * math.cos(pr.heading_error_rad) + ro.vx_mps * math.sin(pr.heading_error_rad)
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
