@@ -11,8 +11,12 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, TextIO
 
 from lpvlane.errors import LpvlaneError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lpvlane.experiments.common import Progress
 
 #: command -> (module, function, help). The function takes the parsed namespace, returns an int.
 HANDLERS: dict[str, tuple[str, str, str]] = {
@@ -61,6 +65,7 @@ class _FMT(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``lpvlane`` parser: one subcommand per entry of :data:`HANDLERS`."""
     parser = argparse.ArgumentParser(
         prog="lpvlane", formatter_class=_FMT,
         description="Robust LPV lane keeping with PCA-based scheduling-variable reduction. "
@@ -227,7 +232,7 @@ class _Heartbeat:
     """Prints ``still working`` on stderr after every ``period_s`` of silence (daemon thread)."""
 
     def __init__(self, label: str, period_s: float = 15.0, enabled: bool = True,
-                 stream=None) -> None:
+                 stream: TextIO | None = None) -> None:
         import threading
         import time
 
@@ -257,12 +262,13 @@ class _Heartbeat:
                 self._last = now
 
     def close(self) -> None:
+        """Stop the thread (idempotent)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
 
 
-def _HeartbeatProgress(enabled: bool):
+def _HeartbeatProgress(enabled: bool) -> "Progress":
     """A :class:`lpvlane.experiments.common.Progress` that is never silent for a minute."""
     from lpvlane.experiments.common import Progress
 

@@ -216,6 +216,7 @@ class SimResultBuilder:
 
     @property
     def names(self) -> list[str]:
+        """Column names in row order."""
         return list(self._names)
 
     def __len__(self) -> int:
