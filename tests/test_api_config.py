@@ -25,6 +25,7 @@ def _write(tmp_path, text: str) -> Path:
     ("[synthesis]\nalhpa = 1\n", ("unknown key 'alhpa'", "[synthesis]", "alpha")),
     ("vehicel = 'x'\n", ("unknown key 'vehicel'", "top level")),
     ("[loop.camera]\nlookahead_m = 12\n", ("loop.camera.lookahead_m", "vehicle")),
+    ("[design]\nvehicle = 'bmw_320i'\n", ("design.vehicle", "top-level vehicle")),
     ("[loop.camera]\nnoise_std_m = 'x'\n", ("loop.camera.noise_std_m", "number")),
     ("[synthesis]\nstate_scale = [1, 1]\n", ("synthesis.state_scale", "4 numbers")),
     ("[synthesis]\nalpha = -1\n", ("[synthesis]", "alpha", "-1")),
@@ -86,5 +87,5 @@ def test_schema_is_generic_and_documented():
     assert not missing, f"docs/config.md lacks {missing}: regenerate with `lpvlane config --markdown`"
     undocumented = [f"{t}.{k}" for t, k, _, _, _, d in rows if not d.strip()]
     assert not undocumented, f"fields without a docstring entry: {undocumented}"
-    assert set(DERIVED_KEYS) <= {f"{t}.{k}" for t, k, *_ in rows}
+    assert set(DERIVED_KEYS) - {"design.vehicle"} <= {f"{t}.{k}" for t, k, *_ in rows}
     assert ExperimentSettings().synthesis_settings() == SynthesisSettings()

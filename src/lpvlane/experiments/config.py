@@ -129,6 +129,8 @@ DERIVED_KEYS: dict[str, str] = {
     "loop.speed_control": "every command chooses it per run (simulate --no-speed-control; "
                           "reproduce runs both)",
     "loop.plant.log": "the closed loop logs its own rows",
+    "design.vehicle": "the vehicle is the top-level vehicle = (one key for every command; "
+                      "unset, design uses the vehicle the data were collected with)",
 }
 
 #: Unit of a field from its SI suffix (docs/config.md).
@@ -244,13 +246,13 @@ def _override(obj: Any, data: Any, path: str, file: str) -> Any:
     changes = {}
     for key, val in data.items():
         dotted = f"{path}.{key}" if path else key
+        if dotted in DERIVED_KEYS:
+            raise ConfigError(f"{file}: {dotted} cannot be set in a config file: "
+                              f"{DERIVED_KEYS[dotted]}")
         if key not in fields or not _configurable(fields[key]):
             known = sorted(k for k, f in fields.items() if _configurable(f))
             raise ConfigError(f"{file}: unknown key {key!r} in {where}; known keys: "
                               f"{', '.join(known)}")
-        if dotted in DERIVED_KEYS:
-            raise ConfigError(f"{file}: {dotted} cannot be set in a config file: "
-                              f"{DERIVED_KEYS[dotted]}")
         cur = getattr(obj, key)
         tp = hints.get(key, Any)
         if dataclasses.is_dataclass(tp) or (dataclasses.is_dataclass(cur) and not

@@ -17,7 +17,7 @@ from lpvlane.outdir import check_output_file
 from lpvlane.synthesis import Design, SynthesisSettings, controller_dict, write_controller_json
 from lpvlane.synthesis import design as _design
 from lpvlane.synthesis.design import DEFAULT_KAPPA_MAX
-from lpvlane.validation import check_range, from_mapping, read_toml
+from lpvlane.validation import from_mapping, read_toml
 from lpvlane.vehicle import VehicleParams, lane_keeping_lpv, load_vehicle
 from lpvlane.vehicle.tyre import load_tyre
 
@@ -26,35 +26,21 @@ DESIGN_KEYS = ("vehicle", "kappa_max_1pm")
 
 
 def settings_from_toml(path: str | Path | None) -> tuple[SynthesisSettings, dict[str, Any]]:
-    """``[synthesis]`` table -> SynthesisSettings; ``[design]`` table (vehicle, kappa_max_1pm).
+    """The design's part of the one config schema (:func:`lpvlane.experiments.config.load_settings`).
 
-    A top-level ``vehicle =`` is taken as the design vehicle too (one key, one meaning);
-    unknown keys of ``[design]`` are rejected by name.
+    Returns the ``[synthesis]`` settings and ``{"kappa_max_1pm": ...}`` from ``[design]``, plus
+    ``"vehicle"`` only when the file sets the top-level ``vehicle =`` (otherwise the design uses
+    the data's own vehicle). Unknown keys and wrong types anywhere in the file are rejected.
     """
+    from lpvlane.experiments.config import load_settings
+
     if path is None:
         return SynthesisSettings(), {}
-    data = read_toml(path)
-    syn = data.get("synthesis", {})
-    extra = data.get("design", {})
-    if not isinstance(syn, dict) or not isinstance(extra, dict):
-        raise ConfigError(f"{path}: [synthesis] and [design] must be tables")
-    unknown = sorted(set(extra) - set(DESIGN_KEYS))
-    if unknown:
-        raise ConfigError(f"{path} [design]: unknown key(s) {unknown}; known keys: "
-                          f"{list(DESIGN_KEYS)}")
-    extra = dict(extra)
-    if "vehicle" in data:
-        if "vehicle" in extra and extra["vehicle"] != data["vehicle"]:
-            raise ConfigError(f"{path}: vehicle = {data['vehicle']!r} and [design] vehicle = "
-                              f"{extra['vehicle']!r} disagree; give one")
-        extra["vehicle"] = data["vehicle"]
-    if "vehicle" in extra and not isinstance(extra["vehicle"], str):
-        raise ConfigError(f"{path}: vehicle = {extra['vehicle']!r}; allowed: a preset name or "
-                          "a path to a vehicle TOML file")
-    if "kappa_max_1pm" in extra:
-        check_range("kappa_max_1pm", extra["kappa_max_1pm"], 0.0, 1.0, low_open=True,
-                    context=f"{path} [design]")
-    return SynthesisSettings.from_dict(syn, context=f"{path} [synthesis]"), extra
+    st = load_settings(path)
+    extra: dict[str, Any] = {"kappa_max_1pm": st.design.kappa_max_1pm}
+    if "vehicle" in read_toml(path):
+        extra["vehicle"] = st.vehicle
+    return st.synthesis, extra
 
 
 def design_vehicle(red: dict, vehicle: str | None = None, context: str = "reduction"
