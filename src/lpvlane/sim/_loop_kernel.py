@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-from lpvlane.control.estimator import LS_INIT, lane_estimator_step
+from lpvlane.control.estimator import LS_INIT, lane_estimator_update
 from lpvlane.control.feedforward import curvature_at, feedforward_reference
 from lpvlane.control.stiffness import stiffness_estimator_step
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
@@ -196,12 +196,12 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         r_meas = r + prm[P_IMU_BIAS]
         r_meas = r_meas + (imu_noise[k] if ip[Q_IMU_NOISE] != 0 else 0.0)
         if held[RK.F_VALID] != 0.0:
-            lane_estimator_step(est_state, est_hist, est_params, dt, r_meas, vx, 1.0,
-                                held[H_TIME], held[RK.F_EY], held[RK.F_EPSI], held[RK.F_EYL],
-                                held[RK.F_EPSIL], held[RK.F_KAPPA], xhat)
+            lane_estimator_update(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+                                  1.0, held[H_TIME], held[RK.F_EY], held[RK.F_EPSI],
+                                  held[RK.F_EYL], held[RK.F_EPSIL], held[RK.F_KAPPA], xhat)
         else:
-            lane_estimator_step(est_state, est_hist, est_params, dt, r_meas, vx, 0.0, math.nan,
-                                0.0, 0.0, 0.0, 0.0, 0.0, xhat)
+            lane_estimator_update(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+                                  0.0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, xhat)
         de_y_true = vy * math.cos(he) + vx * math.sin(he)
         if ip[Q_USE_TRUE] != 0:
             xc[0] = e_yl_true

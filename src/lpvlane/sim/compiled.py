@@ -279,8 +279,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     k = int(wi[LK.I_K])
     if code == LK.R_ERR_PLANT:
         status = int(wi[LK.I_PSTATUS])
-        msg = plant._failure_message(status, plant._work[4])
         t_fail = float(ws[LK.W_TPLANT]) + st.plant.dt_s
+        msg = str(SimulationError(plant._failure_message(status, plant._work[4]), t_fail))
     elif code == LK.R_ERR_STEER:
         msg = str(ParameterError("steering command", float(ws[LK.W_STEER]),
                                  "finite (check the state estimate)"))
@@ -291,9 +291,10 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
         t_fail = k * dt
     elif code == LK.R_ERR_CAMERA:
         t = k * dt
-        msg = (f"no camera frame for {t - ws[LK.W_TFRAME]:.3g} s (camera_timeout_s = "
-               f"{st.camera_timeout_s:g} s; camera rate_hz = {st.camera.rate_hz:g}, "
-               f"latency_s = {st.camera.latency_s:g})")
+        msg = str(SimulationError(
+            f"no camera frame for {t - ws[LK.W_TFRAME]:.3g} s (camera_timeout_s = "
+            f"{st.camera_timeout_s:g} s; camera rate_hz = {st.camera.rate_hz:g}, "
+            f"latency_s = {st.camera.latency_s:g})", t))
         t_fail = t
     else:  # pragma: no cover - all codes are handled above
         raise AssertionError(f"compiled loop returned code {code}")

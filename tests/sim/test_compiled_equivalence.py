@@ -1,0 +1,143 @@
+"""The compiled closed loop (lpvlane.sim.compiled) against its oracle, the Python loop.
+
+Both run the same numerics (shared numba kernels for road, camera, estimator, membership and
+plant), so the logs agree to rounding: max |e_y difference| <= 1e-9 m (docs/loop.md).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lpvlane.control.lateral import ScheduledStateFeedback, fixed_gain_controller
+from lpvlane.errors import SimulationError
+from lpvlane.experiments.collect import collection_controller
+from lpvlane.road.camera import CameraSettings, ImuSettings
+from lpvlane.road.geometry import Arc, Clothoid, Road, Straight
+from lpvlane.road.presets import interchange
+from lpvlane.sim import ClosedLoopSettings
+from lpvlane.sim.closed_loop import LOG_COLUMNS, simulate
+from lpvlane.sim.compiled import simulate_compiled, unsupported_reason
+from lpvlane.synthesis.export import OnlineController
+from lpvlane.vehicle import load_tyre, load_vehicle
+
+VEH = load_vehicle()
+TYRE = load_tyre()
+TOL_EY_M = 1e-9
+
+
+def _python(*args, **kw):
+    return simulate(*args, engine="python", **kw)
+
+
+def _short_road() -> Road:
+    return Road([Straight(60.0), Clothoid(30.0, 0.0, 1 / 60), Arc(50.0, 60.0, "right"),
+                 Clothoid(30.0, -1 / 60, 0.0), Straight(80.0)], name="short")
+
+
+def _lpv_controller(kind: str, on_outside_raise: bool = False) -> ScheduledStateFeedback:
+    """A scheduled controller around the collection LQR gain (simplex or box in eta)."""
+    k0 = collection_controller(VEH, TYRE, 50 / 3.6)._gains[0]
+    if kind == "simplex":
+        verts = [[-2.0, -2.0], [3.0, -1.0], [-1.0, 2.5]]
+    else:
+        verts = [[a, b] for b in (-1.0, 1.0) for a in (-1.5, 1.5)]  # Box vertex order
+    scale = np.array([1.0, 1.0, 1.0, 1.0, 1.0]) * np.array([5.0, 2e4, 1e3, 2e4, 1e3])
+    data = {
+        "design": f"test-{kind}",
+        "gains": [(k0 * (1.0 + 0.1 * i)).tolist() for i in range(len(verts))],
+        "normalization": {"offset": [15.0, 1.0e5, 6.0e3, 1.1e5, 7.0e3], "scale": scale.tolist()},
+        "U_s": [[0.5, 0.1], [0.5, -0.3], [0.3, 0.6], [0.5, 0.2], [0.4, -0.7]],
+        "polytope": {"vertices_eta": verts},
+    }
+    sched = OnlineController(data)
+    if on_outside_raise:
+        sched._coords.settings = dataclasses.replace(sched._coords.settings, on_outside="raise")
+    return ScheduledStateFeedback(sched, VEH.steer_max_rad, design=data["design"])
+
+
+def _compare(a, b):
+    assert tuple(a.names) == tuple(b.names) == LOG_COLUMNS
+    assert len(a["t_s"]) == len(b["t_s"])
+    ma = {k: v for k, v in a.meta.items() if k not in ("wall_s", "engine")}
+    mb = {k: v for k, v in b.meta.items() if k not in ("wall_s", "engine")}
+    assert ma == mb
+    assert b.meta["engine"] == "compiled"
+    assert np.max(np.abs(a["e_y_m"] - b["e_y_m"]), initial=0.0) <= TOL_EY_M
+    # every other column to the same relative rounding level
+    for c in LOG_COLUMNS:
+        scale = max(1.0, float(np.max(np.abs(a[c]), initial=0.0)))
+        assert np.max(np.abs(a[c] - b[c]), initial=0.0) <= 1e-9 * scale, c
+
+
+def test_interchange_equal_to_the_python_loop():
+    ctrl = collection_controller(VEH, TYRE, 50 / 3.6)
+    st = ClosedLoopSettings()
+    a = _python(VEH, TYRE, interchange(), ctrl, st, name="lqr")
+    b = simulate_compiled(VEH, TYRE, interchange(), ctrl, st, name="lqr")
+    assert a.meta["stop_reason"] == "road_end"
+    _compare(a, b)
+
+
+@pytest.mark.parametrize("kind", ["simplex", "box"])
+def test_short_road_noise_latency_and_scheduling(kind):
+    st = ClosedLoopSettings(
+        camera=CameraSettings(noise_std_m=0.02, latency_s=0.07, rate_hz=25.0),
+        imu=ImuSettings(yaw_rate_noise_std_radps=0.003, yaw_rate_bias_radps=0.001, seed=4),
+        stiffness_noise_rel=0.05, seed=3, initial_offset_m=0.3)
+    ctrl = _lpv_controller(kind)
+    a = _python(VEH, TYRE, _short_road(), ctrl, st, log_every=3)
+    sa = dataclasses.replace(ctrl.stats)
+    b = simulate_compiled(VEH, TYRE, _short_road(), ctrl, st, log_every=3)
+    _compare(a, b)
+    assert dataclasses.asdict(sa) == dataclasses.asdict(ctrl.stats)
+    assert a.meta["samples_outside_polytope"] > 0  # the projection path ran too
+
+
+def _both(ctrl_fn, st):
+    """(Python, compiled) outcome: the SimulationError raised, or the result."""
+    out = []
+    for fn in (_python, simulate_compiled):
+        try:
+            out.append(fn(VEH, TYRE, _short_road(), ctrl_fn(), st))
+        except SimulationError as exc:
+            out.append(exc)
+    return out
+
+
+def test_failures_and_stops_alike():
+    nan_gain = lambda: fixed_gain_controller(np.array([np.nan, 0.0, 0.0, 0.0]), 0.5)  # noqa
+    wrong_sign = lambda: fixed_gain_controller(np.array([2.0, 1.0, 8.0, 0.0]), 0.5)  # noqa
+    too_high = lambda: fixed_gain_controller(np.array([-2.0, -1.0, -8.0, 0.0]), 0.5)  # noqa
+    outside = lambda: _lpv_controller("box", True)  # noqa
+    off = dict(max_duration_s=8.0, initial_offset_m=0.5)
+    cases = {
+        "steering command": (nan_gain, ClosedLoopSettings()),
+        "outside the box": (outside, ClosedLoopSettings()),
+        "spin-out": (too_high, ClosedLoopSettings(lane_bound_m=100.0, **off)),
+        "no camera frame": (wrong_sign, ClosedLoopSettings(lane_bound_m=100.0, **off)),
+        "lane_bound": (wrong_sign, ClosedLoopSettings(**off)),
+    }
+    for what, (ctrl_fn, st) in cases.items():
+        a, b = _both(ctrl_fn, st)
+        assert type(a) is type(b), what
+        if isinstance(a, SimulationError):
+            assert what in str(a) and str(a) == str(b)
+            assert a.time_s == pytest.approx(b.time_s, abs=1e-12)
+            a, b = a.result, b.result
+        else:
+            assert a.meta["stop_reason"] == what
+        _compare(a, b)
+
+
+def test_unsupported_configurations_are_named():
+    class Custom:
+        gains = np.zeros((1, 4))
+
+        def xi(self, theta):
+            return np.ones(1)
+
+    ctrl = ScheduledStateFeedback(Custom(), 0.5)
+    assert "Custom" in unsupported_reason(_short_road(), ctrl, ClosedLoopSettings())
+    res = simulate(VEH, TYRE, _short_road(), ctrl, ClosedLoopSettings(max_duration_s=1.0))
+    assert res.meta["engine"] == "python" and "Custom" in res.meta["engine_note"]
