@@ -70,15 +70,15 @@ class LaneKeepingDesign(Design):
         return lateral_controller(self.to_dict(), limit)
 
 
-def _vehicle(vehicle: "VehicleParams | str | None", reduction: dict | None) -> "VehicleParams":
-    from lpvlane.vehicle.params import VehicleParams, load_vehicle
+def _vehicle(vehicle: "VehicleParams | str | None", reduction: dict) -> "VehicleParams":
+    """The design vehicle: given parameters as they are; otherwise the data's vehicle, or the
+    named preset checked against it (as ``lpvlane design``)."""
+    from lpvlane.experiments.design import design_vehicle
+    from lpvlane.vehicle.params import VehicleParams
 
     if isinstance(vehicle, VehicleParams):
         return vehicle
-    if vehicle is None:
-        meta = (reduction or {}).get("data_meta") or {}
-        vehicle = meta.get("vehicle") if isinstance(meta.get("vehicle"), str) else "bmw_320i"
-    return load_vehicle(vehicle)
+    return design_vehicle(reduction, vehicle, context="design")[0]
 
 
 def design(reduction: "Reduction | dict | str | Path", kind: str = "lpv-reduced", *,
@@ -94,7 +94,7 @@ def design(reduction: "Reduction | dict | str | Path", kind: str = "lpv-reduced"
         ``load_reduction``), its reduction.json mapping, or the path of reduction.json.
     kind : ``"lti"``, ``"lpv-full"`` or ``"lpv-reduced"``.
     vehicle : vehicle parameters or preset name; default the vehicle the data were collected
-        with (``data_meta.vehicle``), else ``bmw_320i``.
+        with (``data_meta``); a preset that differs from the data's vehicle is an error.
     settings : synthesis settings (default :class:`~lpvlane.synthesis.SynthesisSettings`()).
     theta : collected theta (N, 5) for ``gamma_required`` and the invariant set (optional).
     kappa_max_1pm : largest curvature of the invariant set [1/m] (None: no invariant set).
