@@ -358,7 +358,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             load_settings(args.config)
         handler = getattr(importlib.import_module(module), func)
         if args.command in LONG_COMMANDS and args.command != "reproduce":
-            beat = _Heartbeat(args.command, enabled=not getattr(args, "no_progress", False))
+            # reproduce has its own progress; the others speak on a terminal when silent
+            beat = _Heartbeat(args.command, enabled=sys.stderr.isatty()
+                              and not getattr(args, "no_progress", False))
         status = int(handler(args) or 0)
         if args.command == "campaign" and status == 0:
             _refresh_report(args.reproduce_dir)
