@@ -84,7 +84,7 @@ def test_schema_is_generic_and_documented():
             assert ("synthesis", f.name) in keys, f.name
     doc = (ROOT / "docs" / "config.md").read_text()
     missing = [f"{t}.{k}" for t, k, *_ in rows if f"`{k}`" not in doc]
-    assert not missing, f"docs/config.md lacks {missing}: regenerate with `lpvlane config --markdown`"
+    assert not missing, f"docs/config.md lacks {missing}: regenerate with `lpvlane config --update-doc docs/config.md`"
     undocumented = [f"{t}.{k}" for t, k, _, _, _, d in rows if not d.strip()]
     assert not undocumented, f"fields without a docstring entry: {undocumented}"
     assert set(DERIVED_KEYS) - {"design.vehicle"} <= {f"{t}.{k}" for t, k, *_ in rows}

@@ -179,6 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML file to check (default: the defaults)")
     p.add_argument("--markdown", action="store_true",
                    help="print the key-by-key reference (docs/config.md) instead")
+    p.add_argument("--update-doc", default=None, metavar="MD",
+                   help="rewrite the generated reference of this file (docs/config.md) after "
+                        "its '## Reference' heading")
     return parser
 
 

@@ -448,8 +448,30 @@ def settings_toml(obj: Any = None, path: str = "") -> str:
     return text
 
 
+#: The generated part of docs/config.md starts after this heading.
+REFERENCE_HEADING = "## Reference"
+
+
+def update_reference(doc: str | Path) -> Path:
+    """Rewrite the generated key reference of ``doc`` (everything after ``## Reference``)."""
+    p = Path(doc)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {p}: {exc}") from None
+    head, sep, _ = text.partition(REFERENCE_HEADING)
+    if not sep:
+        raise ConfigError(f"{p}: no {REFERENCE_HEADING!r} heading to put the reference after")
+    from lpvlane.atomic import atomic_write_text
+
+    return atomic_write_text(p, head + REFERENCE_HEADING + "\n\n" + schema_markdown())
+
+
 def cli_config(args: Any) -> int:
     """Handler of ``lpvlane config``: validate a file and print the effective settings."""
+    if getattr(args, "update_doc", None):
+        print(f"wrote {update_reference(args.update_doc)}")
+        return 0
     if getattr(args, "markdown", False):
         print(schema_markdown(), end="")
         return 0
