@@ -23,8 +23,10 @@ meaningful just past the end) and ``curvature`` is 0.
 
 Performance (measured on the development machine, Python 3, numpy)
 -------------------------------------------------------------------
-* ``project_fast`` with the previous step's ``s`` as hint: 4.5-6.5 us per call (interchange and
-  highway roads, offsets up to 5 m); recovered ``s``/lateral errors < 1e-12 m.
+* ``project_fast`` with the previous step's ``s`` as hint: the numba kernel
+  :func:`lpvlane.road._kernel.project_hint` (bit-identical to the former pure-Python Newton);
+  ~0.2 us inside compiled code (the compiled closed loop), ~5 us per call from Python (argument
+  boxing of the road arrays dominates); recovered ``s``/lateral errors < 1e-12 m.
 * ``project`` on arrays: ~3-7 us per point for 1e4 points; ~0.2 ms fixed cost per call, so use
   ``project_fast`` inside a simulation loop. ``project_fast`` without a hint takes the same
   ~0.2 ms (global KD-tree search).
