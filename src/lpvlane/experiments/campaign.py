@@ -5,6 +5,11 @@ fixed by the method alone. This campaign reuses the artefacts of a ``reproduce``
 (``theta.npz``, ``reduction.json``), redesigns ``lti`` and ``lpv-reduced`` for each variant of
 the synthesis settings (always identical for both designs) and runs both on the interchange.
 Output: ``campaign.json`` and a printed table.
+
+One way to do each thing: this command is the sensitivity of the PAPER'S experiment, on the
+artefacts of one ``reproduce`` folder (its table is part of that folder's report). Synthesis
+settings on any other scenario are a suite dimension instead: the ``synthesis`` scenario key of
+``lpvlane evaluate`` (a ``[[matrix]]`` over synthesis tables; docs/suites.md).
 """
 
 from __future__ import annotations
@@ -42,11 +47,12 @@ def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT
     from lpvlane.experiments.design import run_design
     from lpvlane.synthesis import SynthesisSettings
 
+    from lpvlane.outdir import require_complete
+
     src = Path(reproduce_dir)
     red_json, theta = src / "reduction.json", src / "theta.npz"
-    for p in (red_json, theta):
-        if not p.exists():
-            raise ConfigError(f"{p} not found: run `lpvlane reproduce --out {src}` first")
+    # one complete, unchanged reproduce run (manifest checked), never a killed or stale one
+    require_complete(src, command="reproduce")
     st = load_settings(config)
     veh = load_vehicle(st.vehicle)
     tyre = load_tyre(veh.tyre)
@@ -100,6 +106,9 @@ def cli_campaign(args) -> int:
     rows = run_campaign(args.reproduce_dir, config=args.config)
     out = Path(args.out) if args.out else Path(args.reproduce_dir) / "campaign.json"
     atomic_write_json(out, {"rows": rows})
+    from lpvlane.outdir import register_output
+
+    register_output(args.reproduce_dir, out)  # removed with the run it was computed from
     print(format_rows(rows))
     print(f"wrote {out}")
     return 0

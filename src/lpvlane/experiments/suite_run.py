@@ -136,6 +136,7 @@ def task_run(scenario: Scenario, base: dict, road, loop_overrides: dict, control
     if res is not None and len(res) > 0:
         m = run_metrics(res)
         row.update(m)
+        row["engine"] = str(res.meta.get("engine", ""))
         if err and not str(m.get("stop_reason", "")).startswith("error"):
             row["stop_reason"] = f"error: {err}"[:500]
         if save_run:
@@ -327,12 +328,17 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
         def _drive(client, as_completed) -> None:
             """Submit collect -> design -> run tasks as their inputs appear; write results."""
             ac = as_completed([])
+            kinds = st.controllers()
+            order = {k: kinds.index(v[1]) if v[1] in kinds else len(kinds)
+                     for k, v in pl.designs.items()}
             tags: dict[str, tuple] = {}
             controllers: dict[str, dict] = {}
             design_errors: dict[str, str] = {}
 
             def submit(tag, fn, *args):
-                fut = client.submit(fn, *args, pure=False, retries=RETRIES)
+                # runs first, then designs in the suite's controller order, collections last
+                prio = {"run": 100, "data": 0}.get(tag[0], 50 - order.get(tag[1], 0))
+                fut = client.submit(fn, *args, pure=False, retries=RETRIES, priority=prio)
                 tags[fut.key] = tag
                 ac.add(fut)
 
@@ -364,7 +370,7 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
                            st.loop, cdict, "", save_runs)
             for datakey in sorted(need_data):
                 if (out / "designs" / datakey / "reduction.json").is_file():
-                    for k in sorted(need_designs):
+                    for k in sorted(need_designs, key=lambda k: (order[k], k)):
                         if pl.designs[k][0] == datakey:
                             if design_ready(k):
                                 submit_runs(k)
@@ -388,7 +394,7 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
                     atomic_write_bytes(d / "theta.npz", res["theta.npz"])
                     atomic_write_bytes(d / "reduction.json", res["reduction.json"])
                     log.info("data %s collected and reduced in %.1f s", datakey, res["wall_s"])
-                    for k in sorted(need_designs):
+                    for k in sorted(need_designs, key=lambda k: (order[k], k)):
                         if pl.designs[k][0] == datakey:
                             submit(("design", k), task_design, res, pl.designs[k][1],
                                    pl.designs[k][2])

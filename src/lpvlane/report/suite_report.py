@@ -59,7 +59,7 @@ def _fig_winrate(summary: dict):
             e = summary["families"][f].get(c)
             if e:
                 z[i, j] = e["win_rate"]
-    fig, ax = plt.subplots(figsize=(max(4.0, 1.5 * len(ctrls) + 2), 0.5 * len(fams) + 1.8))
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(ctrls) + 2.5), 0.5 * len(fams) + 1.8))
     im = ax.imshow(z, vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
     for i in range(len(fams)):
         for j in range(len(ctrls)):
@@ -68,7 +68,7 @@ def _fig_winrate(summary: dict):
                 ax.text(j, i, f"{z[i, j]:.2f}\n(n={n})", ha="center", va="center", fontsize=8)
     ax.set_xticks(range(len(ctrls)), ctrls, rotation=20)
     ax.set_yticks(range(len(fams)), fams)
-    ax.set_title(f"Win rate against {summary['baseline']} (lower RMS e_y, clean run)")
+    ax.set_title(f"Win rate against {summary['baseline']}")
     fig.colorbar(im, ax=ax, fraction=0.05)
     fig.tight_layout()
     return fig
