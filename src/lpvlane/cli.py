@@ -224,9 +224,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild figures and report.html from a reproduce folder's artefacts."""
+    from lpvlane.outdir import amend
     from lpvlane.report.build import build_report
 
-    page = build_report(args.reproduce_dir, suite_dir=args.suite)
+    # a complete run only; the manifest records the redrawn files (lpvlane.outdir)
+    with amend(args.reproduce_dir, command="reproduce"):
+        page = build_report(args.reproduce_dir, suite_dir=args.suite)
     print(f"wrote {page}")
     return 0
 
@@ -354,6 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _check_extras(args.command)
         _check_overwrite(args)
         _check_input_type(args)
+        _check_outputs(args)
         if getattr(args, "config", None) is not None:
             # One schema for every command: a bad file fails here, before any work.
             from lpvlane.experiments.config import load_settings
@@ -397,9 +401,40 @@ def _refresh_report(reproduce_dir: str) -> None:
     from pathlib import Path
 
     if (Path(reproduce_dir) / "report.html").exists():
+        from lpvlane.outdir import amend
         from lpvlane.report.build import build_report
 
-        print(f"updated {build_report(reproduce_dir)} (campaign table)")
+        with amend(reproduce_dir, command="reproduce"):  # manifest records the new files
+            page = build_report(reproduce_dir)
+        print(f"updated {page} (campaign table)")
+
+
+#: command -> (argument, allowed suffixes or "folder") of its outputs, checked before any work.
+OUTPUTS: dict[str, tuple[tuple[str, tuple[str, ...] | str], ...]] = {
+    "collect": (("out", (".npz",)),),
+    "reduce": (("out", (".json",)), ("figures", "folder")),
+    "design": (("out", (".json",)),),
+    "simulate": (("out", (".parquet", ".csv")), ("figures", (".png", ".svg", ".pdf"))),
+    "reproduce": (("out", "folder"),),
+    "campaign": (("out", (".json",)),),
+    "validate-plant": (("json", (".json",)),),
+    "plot": (("out", (".png", ".svg", ".pdf")),),
+    "evaluate": (("out", "folder"),),
+}
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output path is writable and of the right kind before any computation (one line)."""
+    from lpvlane.outdir import check_output_file, check_output_folder
+
+    for attr, kind in OUTPUTS.get(args.command, ()):
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        if kind == "folder":
+            check_output_folder(value, what=f"--{attr}")
+        else:
+            check_output_file(value, kind, what=f"--{attr}")
 
 
 def _one_line(exc: BaseException) -> str:

@@ -30,13 +30,14 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
+from contextlib import contextmanager
 import fcntl
 import os
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from lpvlane.atomic import TMP_SUFFIX, atomic_write_json, sha256_file
 from lpvlane.errors import ConfigError, OutputError
@@ -314,3 +315,69 @@ class OutputFolder:
                                              finished_utc=_now(), files=files,
                                              **dict(extra or {}))
         return self.manifest
+
+
+def register_output(folder: str | os.PathLike[str], path: str | os.PathLike[str]) -> dict | None:
+    """Add a file derived from a complete run (e.g. ``campaign.json``) to the run's manifest.
+
+    The file then counts as part of that run: readers hash-check it, and the next run into
+    the folder removes it with the rest of the old run (a derived result never outlives the
+    artefacts it was computed from). Files outside ``folder`` are left alone (returns None).
+
+    Raises
+    ------
+    OutputError
+        Another run holds the folder's lock.
+    ConfigError
+        The folder is not a complete run.
+    """
+    root = Path(folder).resolve()
+    p = Path(path).resolve()
+    try:
+        rel = p.relative_to(root).as_posix()
+    except ValueError:
+        return None
+    require_complete(root, check_hashes=False)  # before creating anything
+    fd = os.open(root / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise OutputError(f"{root}: another lpvlane run is writing this folder; "
+                              f"{rel} was written but not registered") from None
+        man = require_complete(root, check_hashes=False)
+        man["files"] = {**man.get("files", {}), rel: sha256_file(p)}
+        atomic_write_json(root / MANIFEST_NAME, man)
+        return man
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def amend(folder: str | os.PathLike[str], command: str | None = None) -> Iterator[Path]:
+    """Rewrite parts of a complete run in place (``lpvlane report`` redraws its figures).
+
+    Takes the folder's lock (a run in progress: OutputError at once), requires a complete,
+    unchanged run, marks it incomplete (``stage = "amend"``) while the block runs, then records
+    the new hashes of the run's files and of files the block created and marks it complete
+    again. If the block fails or the process is killed, the folder stays marked incomplete.
+    """
+    root = Path(folder)
+    require_complete(root, command=command, check_hashes=False)  # before creating anything
+    fd = os.open(root / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise OutputError(f"{root}: another lpvlane run is writing this folder; wait for "
+                              "it") from None
+        man = require_complete(root, command=command)
+        before = set(_artefacts(root))
+        atomic_write_json(root / MANIFEST_NAME, {**man, "complete": False, "stage": "amend"})
+        yield root
+        names = set(man.get("files", {})) | (set(_artefacts(root)) - before)
+        files = {rel: sha256_file(root / rel) for rel in sorted(names) if (root / rel).is_file()}
+        atomic_write_json(root / MANIFEST_NAME, {**man, "files": files, "complete": True,
+                                                 "stage": "done", "amended_utc": _now()})
+    finally:
+        os.close(fd)

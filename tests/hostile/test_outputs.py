@@ -239,3 +239,37 @@ def test_manifest_is_plain_json(tmp_path):
     man = json.loads((tmp_path / "r" / MANIFEST_NAME).read_text())
     assert man["schema"] == "lpvlane.run/1" and man["command"] == "evaluate"
     assert man["inputs"] == {"suite": "s1"} and len(man["files"]["x.json"]) == 64
+
+
+def test_campaign_and_report_refuse_an_incomplete_or_stale_folder(work, capsys):
+    """A folder with the artefacts but no complete manifest (killed run, older version)."""
+    cli_fails(["campaign", str(work)], capsys, work, str(work), "no valid manifest")
+    cli_fails(["report", str(work)], capsys, work, str(work), "no valid manifest")
+    with OutputFolder(work / "rep", "reproduce") as run:
+        (run.staging / "results.json").write_text("{}")
+        run.commit()
+    (work / "rep" / "results.json").write_text('{"forged": 1}')
+    cli_fails(["campaign", str(work / "rep")], capsys, work, "results.json",
+              "changed after the run")
+
+
+def test_register_and_amend_keep_the_manifest_true(tmp_path):
+    from lpvlane.outdir import amend, register_output
+
+    out = tmp_path / "run"
+    with OutputFolder(out, "reproduce") as run:
+        (run.staging / "a.txt").write_text("a")
+        run.commit()
+    (out / "campaign.json").write_text("{}")
+    assert "campaign.json" in register_output(out, out / "campaign.json")["files"]
+    assert register_output(out, tmp_path / "elsewhere.json") is None
+    with amend(out, command="reproduce"):
+        assert read_manifest(out)["complete"] is False  # killed here: marked incomplete
+        (out / "a.txt").write_text("redrawn")
+        (out / "new.png").write_bytes(b"png")
+    man = require_complete(out)
+    assert {"a.txt", "campaign.json", "new.png"} == set(man["files"])
+    with OutputFolder(out, "reproduce") as run:  # the next run removes the derived file
+        (run.staging / "a.txt").write_text("second run")
+        run.commit()
+    assert not (out / "campaign.json").exists() and set(require_complete(out)["files"]) == {"a.txt"}

@@ -191,10 +191,11 @@ def read_theta_npz(path: str | Path, n_theta: int | None = None
     p = Path(path)
     allowed = "a theta.npz written by `lpvlane collect`"
     try:
-        with np.load(p, allow_pickle=False) as z:
-            if not hasattr(z, "files"):
-                raise ConfigError(f"{p}: a single .npy array, not an .npz archive; allowed: "
-                                  f"{allowed}")
+        z = np.load(p, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ConfigError(f"{p}: a single .npy array, not an .npz archive; allowed: "
+                              f"{allowed}")
+        with z:
             if "theta" not in z.files:
                 raise ConfigError(f"{p}: no array 'theta' (found {z.files}); allowed: {allowed}")
             theta_raw = z["theta"]
