@@ -108,6 +108,14 @@ def test_cli_plot(report_dir, tmp_path, capsys):
     assert main(["plot", *runs, "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
     assert main(["plot", *runs, "--out", str(out), "--force"]) == 0
+    # a CSV run (simulate --out run.csv) reads back column for column
+    from lpvlane.plant import SimResult
+
+    res = SimResult.read(runs[0])
+    res.to_csv(tmp_path / "lti.csv")
+    back = SimResult.read(tmp_path / "lti.csv")
+    assert back.names == res.names and np.allclose(back["e_y_m"], res["e_y_m"], rtol=1e-9)
+    assert main(["plot", str(tmp_path / "lti.csv"), "--out", str(tmp_path / "csv.svg")]) == 0
     # bad inputs: one line each
     bad = tmp_path / "x.json"
     bad.write_text("{}")
