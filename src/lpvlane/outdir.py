@@ -210,6 +210,11 @@ def require_complete(folder: str | os.PathLike[str], inputs: Mapping[str, Any] |
 class OutputFolder:
     """Exclusive, crash-safe writing of a run folder (see the module docstring).
 
+    ``in_place=True`` is for resumable folders (``lpvlane evaluate``) whose results are written
+    straight into :attr:`path`: an existing manifest is marked incomplete (``stage =
+    "running"``) on entry, and :meth:`commit` records every file of the folder. Staged entries
+    are still swapped in.
+
     Attributes
     ----------
     path : the final folder.
@@ -218,8 +223,10 @@ class OutputFolder:
     """
 
     def __init__(self, path: str | os.PathLike[str], command: str,
-                 inputs: Mapping[str, Any] | None = None, what: str = "--out") -> None:
+                 inputs: Mapping[str, Any] | None = None, what: str = "--out",
+                 in_place: bool = False) -> None:
         self.path = Path(path)
+        self.in_place = in_place
         self.command = command
         self.inputs = dict(inputs or {})
         self.what = what
@@ -253,6 +260,10 @@ class OutputFolder:
         try:
             clean_stale_tmp(self.path)
             self.staging.mkdir()
+            if self.in_place and MANIFEST_NAME in os.listdir(self.path):
+                # files are about to change in place: the folder is incomplete until commit
+                self._started = _now()
+                self._write_manifest(complete=False, stage="running")
         except BaseException:
             self._release()
             raise
@@ -306,6 +317,8 @@ class OutputFolder:
             p = self.path / name
             staged |= ({name} if p.is_file() else
                        {f for f in new_files if f.startswith(name + "/")})
+        if self.in_place:  # resumable folders: everything there now is this run
+            staged = new_files
         for rel in old.get("files", {}):
             if rel not in staged and (self.path / rel).is_file():
                 (self.path / rel).unlink()

@@ -273,3 +273,23 @@ def test_register_and_amend_keep_the_manifest_true(tmp_path):
         (run.staging / "a.txt").write_text("second run")
         run.commit()
     assert not (out / "campaign.json").exists() and set(require_complete(out)["files"]) == {"a.txt"}
+
+
+def test_in_place_folder_is_incomplete_while_running(tmp_path):
+    out = tmp_path / "suite"
+    with OutputFolder(out, "evaluate", in_place=True) as run:
+        (out / "rows").mkdir()
+        (out / "rows" / "a.parquet").write_text("row a")
+        (run.staging / "summary.json").write_text("{}")
+        run.commit()
+    assert set(require_complete(out)["files"]) == {"rows/a.parquet", "summary.json"}
+    with pytest.raises(RuntimeError):
+        with OutputFolder(out, "evaluate", in_place=True):
+            (out / "rows" / "b.parquet").write_text("row b, then killed")
+            raise RuntimeError("killed")
+    with pytest.raises(ConfigError, match="incomplete run"):
+        require_complete(out)
+    with OutputFolder(out, "evaluate", in_place=True) as run:  # the resumed run completes it
+        run.commit()
+    assert set(require_complete(out)["files"]) == {"rows/a.parquet", "rows/b.parquet",
+                                                   "summary.json"}
