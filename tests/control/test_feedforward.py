@@ -1,0 +1,64 @@
+"""Curvature feed-forward: steady state of the scheduled model, checked by an independent solve."""
+
+import numpy as np
+import pytest
+
+from lpvlane.control.feedforward import (CurvatureFeedforward, FeedforwardSettings,
+                                         curvature_at, feedforward_reference, pack_lpv)
+from lpvlane.errors import ParameterError
+from lpvlane.road.camera import LaneMeasurement
+from lpvlane.vehicle import load_vehicle
+from lpvlane.vehicle.lateral import lane_keeping_lpv, lateral_matrices
+
+VEH = load_vehicle()
+L = VEH.lookahead_m
+COEF = pack_lpv(lane_keeping_lpv(VEH))
+
+
+@pytest.mark.parametrize("vx, cf, cr, kappa", [
+    (13.0, 7.4e4, 6.2e4, 1 / 80), (27.8, 6.0e4, 8.0e4, -1 / 600), (36.0, 1.2e5, 1.0e5, 1e-3)])
+def test_closed_loop_steady_state_has_zero_offset(vx, cf, cr, kappa):
+    theta = np.array([vx, cf, cf / vx, cr, cr / vx])
+    out = np.zeros(5)
+    assert feedforward_reference(COEF, theta, kappa, L, out)
+    x_ss, d_ss = out[:4], out[4]
+    a, b, e = lateral_matrices(VEH, vx, cf, cr)  # the direct (non-affine) form
+    phi = np.array([vx * kappa, -L * kappa])
+    for k in (np.array([-0.041, -0.0054, -0.141, 0.0009]),
+              np.array([-0.141, -0.027, -0.369, -0.181])):
+        d_ff = d_ss - k @ x_ss
+        # Independent solve of the closed loop (A + B K) x + B d_ff + B_phi phi = 0.
+        x = np.linalg.solve(a + b @ k[None, :], -(b[:, 0] * d_ff + e @ phi))
+        e_y = x[0] - L * x[2] + 0.5 * L**2 * kappa  # chord term of the look-ahead point
+        assert abs(e_y) < 1e-9
+        assert x[3] == pytest.approx(vx * kappa, rel=1e-9)  # steady yaw rate
+        assert np.allclose(x, x_ss, atol=1e-9)
+
+
+def test_singular_model_gives_no_feedforward():
+    theta = np.array([20.0, 0.0, 0.0, 6e4, 3e3])  # no front stiffness: delta has no effect
+    out = np.ones(5)
+    assert not feedforward_reference(COEF, theta, 0.01, L, out)
+    assert np.all(out == 0.0)
+    ff = CurvatureFeedforward(lane_keeping_lpv(VEH), L)
+    x_ss, d_ss = ff.reference(theta, 0.01)
+    assert d_ss == 0.0 and ff.singular == 1
+
+
+def test_preview_curvature_from_the_camera_cubic():
+    r = 200.0
+    assert curvature_at(0.0, 0.0, 0.5 / r, 0.0, 0.0) == pytest.approx(1 / r)
+    ff = CurvatureFeedforward(lane_keeping_lpv(VEH), L, FeedforwardSettings(preview_s=0.5),
+                              latency_s=0.1)
+    # Curvature growing along the view (a clothoid): the preview reads it 20 * 0.6 m ahead.
+    c3 = 1e-5
+    frame = LaneMeasurement(0.0, 0, 0, 0, 0, 0, (0.0, 0.0, 0.0, c3), True)
+    assert ff.preview_curvature(frame, 20.0) == pytest.approx(6 * c3 * 12.0, rel=1e-3)
+    assert ff.preview_curvature(None, 20.0) == 0.0
+
+
+def test_bad_settings():
+    with pytest.raises(ParameterError, match="preview_s"):
+        FeedforwardSettings(preview_s=-1.0)
+    with pytest.raises(ParameterError, match="latency_s"):
+        CurvatureFeedforward(lane_keeping_lpv(VEH), L, latency_s=2.0)

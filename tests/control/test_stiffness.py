@@ -1,0 +1,96 @@
+"""Online axle-stiffness estimator: convergence on a curve, gating, bounds, NaN fallback."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lpvlane.control.stiffness import (SS_PFF, StiffnessEstimator, StiffnessSettings,
+                                       nominal_axle_stiffness)
+from lpvlane.errors import ParameterError
+from lpvlane.road.presets import arc
+from lpvlane.sim import ClosedLoopSettings, run_metrics, simulate
+from lpvlane.sim.metrics import steady_curve_mask
+from lpvlane.experiments.collect import collection_controller
+from lpvlane.vehicle import load_tyre, load_vehicle
+
+VEH = load_vehicle()
+TYRE = load_tyre()
+CF0, CR0 = nominal_axle_stiffness(VEH, TYRE)
+
+
+def test_nominal_is_the_static_load_stiffness_of_the_unscaled_tyre():
+    worn = TYRE.scaled(stiffness_scale=0.8)
+    assert nominal_axle_stiffness(VEH, worn) == (CF0, CR0)
+    assert 3e4 < CF0 < 3e5 and 3e4 < CR0 < 3e5
+    assert nominal_axle_stiffness(VEH, TYRE, StiffnessSettings(cf_nominal_nprad=9e4))[0] == 9e4
+
+
+def test_converges_to_the_true_axle_stiffness_on_a_curve():
+    # The plant's tyres are 20 % softer than specified: the nominal is 25 % off.
+    worn = TYRE.scaled(stiffness_scale=0.8)
+    road = arc(radius_m=150.0, angle_deg=120.0, transition_m=40.0, approach_m=100.0,
+               exit_m=60.0)
+    ctrl = collection_controller(VEH, worn, 60 / 3.6)
+    st = ClosedLoopSettings(speed_control=False, feedforward=False)
+    res = simulate(VEH, worn, road, ctrl, st, cruise_speed_mps=60 / 3.6, engine="python")
+    m = run_metrics(res)
+    assert res["cf_axle_nprad"][-1] < 0.85 * CF0  # the truth is far from the nominal
+    assert m["cf_est_curve_rms_rel"] < 0.15 and m["cr_est_curve_rms_rel"] < 0.15
+    # On the steady arc (3 s after its start, until the car reacts to the exit clothoid
+    # 3 s before its end) the estimate is within 5 % of the truth.
+    steady = steady_curve_mask(res["t_s"], res["kappa_road_1pm"])
+    steady &= res["t_s"] < res["t_s"][steady][-1] - 3.0
+    assert steady.sum() > 300
+    for ax in ("cf", "cr"):
+        rel = res[f"{ax}_est_nprad"][steady] / res[f"{ax}_axle_nprad"][steady] - 1
+        assert np.max(np.abs(rel)) < 0.05
+    assert m["stiffness_updates"] > 100 and m["stiffness_fallbacks"] == 0
+
+
+def _feed(est, n, ay=0.0, r=0.0, steer=0.0, vx=20.0):
+    out = None
+    for _ in range(n):
+        out = est.update(0.01, r, ay, steer, vx, 0.0, 0.0, True)
+    return out
+
+
+def test_no_update_on_a_straight_or_at_low_lateral_acceleration():
+    est = StiffnessEstimator(VEH, CF0, CR0)
+    assert _feed(est, 500) == (CF0, CR0)
+    _feed(est, 500, ay=0.3, r=0.015, steer=0.005)  # 0.03 g < ay_min_mps2
+    assert est.updates == 0 and est.estimate_nprad == (CF0, CR0)
+
+
+def test_nan_falls_back_to_nominal_and_is_counted():
+    est = StiffnessEstimator(VEH, CF0, CR0)
+    _feed(est, 300, ay=2.0, r=0.1, steer=0.03)
+    assert est.updates > 0 and est.estimate_nprad != (CF0, CR0)
+    est.state[SS_PFF] = math.nan  # a diverged covariance
+    assert _feed(est, 1) == (CF0, CR0)
+    assert est.fallbacks == 1
+    # Non-finite sensor samples are skipped (the filters keep their last values).
+    cf, cr = _feed(est, 50, ay=math.nan, r=0.1, steer=0.03)
+    assert math.isfinite(cf) and math.isfinite(cr) and est.fallbacks == 1
+
+
+def test_bounds_clip_and_count():
+    est = StiffnessEstimator(VEH, CF0, CR0, StiffnessSettings(bound_low_rel=0.9,
+                                                              bound_high_rel=1.1))
+    # Steering far more than a linear tyre at the nominal stiffness needs: very soft tyres.
+    cf, cr = _feed(est, 500, ay=2.0, r=0.1, steer=0.2)
+    assert 0.9 * CF0 - 1e-6 <= cf <= 1.1 * CF0 + 1e-6 and est.bound_hits > 0
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"bound_low_rel": 1.2}, "bound_low_rel"), ({"bound_high_rel": 0.8}, "bound_high_rel"),
+    ({"ay_min_mps2": -1.0}, "ay_min_mps2"), ({"cf_nominal_nprad": -5.0}, "cf_nominal_nprad"),
+    ({"use_lateral_velocity": 1}, "use_lateral_velocity"),
+])
+def test_bad_settings_are_one_line_errors(kw, field):
+    with pytest.raises(ParameterError) as exc:
+        StiffnessSettings(**kw)
+    msg = str(exc.value)
+    assert field in msg and "\n" not in msg
+    if field.startswith("bound"):
+        assert "nominal" in msg
