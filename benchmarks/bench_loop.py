@@ -11,8 +11,10 @@ Usage: ``python benchmarks/bench_loop.py [--json] [--reproduce]``. Writes nothin
   commands the closed loop logged, through the compiled open-loop path
   (``VehiclePlant.simulate`` with arrays).
 Each compiled figure is the best of 5 after a warm-up run (numba compile or cache load), the
-Python loop the best of 2. ``--reproduce`` also times ``lpvlane reproduce`` twice in a fresh
-numba cache folder: the first run compiles every kernel, the second is warm.
+Python loop the best of 2; the ratios use the CPU time of this single-threaded process (robust
+when other jobs share the cores), wall times are printed too. ``--reproduce`` also times
+``lpvlane reproduce`` twice in a fresh numba cache folder: the first run compiles every kernel,
+the second is warm.
 """
 
 from __future__ import annotations
@@ -36,13 +38,15 @@ from lpvlane.sim.closed_loop import simulate
 from lpvlane.vehicle import load_tyre, load_vehicle
 
 
-def _best(fn, reps: int) -> tuple[float, object]:
-    best, out = math.inf, None
+def _best(fn, reps: int) -> tuple[float, float, object]:
+    """(best wall [s], best CPU time of this process [s], last output) over ``reps`` calls."""
+    wall, cpu, out = math.inf, math.inf, None
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu, out
 
 
 def loop_vs_plant() -> dict:
@@ -56,8 +60,8 @@ def loop_vs_plant() -> dict:
         return simulate(veh, tyre, road, ctrl, st, name="bench", engine=engine)
 
     run("compiled")  # warm-up (compile or cache load)
-    t_loop, res = _best(lambda: run("compiled"), 5)
-    t_py, res_py = _best(lambda: run("python"), 2)
+    t_loop, c_loop, res = _best(lambda: run("compiled"), 5)
+    t_py, c_py, res_py = _best(lambda: run("python"), 2)
     sim_s = float(res["t_s"][-1])
     dt = 1.0 / st.control_rate_hz
     n = len(res["t_s"])
@@ -69,18 +73,23 @@ def loop_vs_plant() -> dict:
         return plant.simulate((steer, fx), n * dt, dt)
 
     open_loop()
-    t_plant, _ = _best(open_loop, 5)
+    t_plant, c_plant, _ = _best(open_loop, 5)
     sim_plant = n * dt
-    per_loop = t_loop / sim_s
-    per_plant = t_plant / sim_plant
+    # CPU time of this (single-threaded) process: robust when other jobs share the cores
+    per_loop = c_loop / sim_s
+    per_plant = c_plant / sim_plant
     return {
         "road": road.name, "simulated_s": sim_s, "control_steps": n,
-        "compiled_loop_wall_s": t_loop, "python_loop_wall_s": t_py,
-        "plant_alone_wall_s": t_plant, "plant_alone_simulated_s": sim_plant,
+        "compiled_loop_wall_s": t_loop, "compiled_loop_cpu_s": c_loop,
+        "python_loop_wall_s": t_py, "python_loop_cpu_s": c_py,
+        "plant_alone_wall_s": t_plant, "plant_alone_cpu_s": c_plant,
+        "plant_alone_simulated_s": sim_plant,
         "loop_per_sim_s_ms": 1e3 * per_loop, "plant_per_sim_s_ms": 1e3 * per_plant,
         "ratio_loop_over_plant": per_loop / per_plant,
-        "realtime_factor_compiled": sim_s / t_loop,
-        "speedup_over_python": t_py / t_loop,
+        "ratio_loop_over_plant_wall": (t_loop / sim_s) / (t_plant / sim_plant),
+        "realtime_factor_compiled": sim_s / c_loop,
+        "speedup_over_python": c_py / c_loop,
+        "load_average_1min": os.getloadavg()[0],
         "max_abs_e_y_difference_m": float(abs(res["e_y_m"] - res_py["e_y_m"]).max()),
     }
 
@@ -114,14 +123,19 @@ def main() -> None:
         return
     print(f"closed loop on {fig['road']}: {fig['simulated_s']:.1f} s simulated, "
           f"{fig['control_steps']} control steps")
-    print(f"  compiled loop : {fig['compiled_loop_wall_s']:7.3f} s wall "
-          f"({fig['realtime_factor_compiled']:.0f}x real time, "
+    print(f"  (CPU time of this process; 1-min load average {fig['load_average_1min']:.1f} "
+          f"on {fig['cpus']} cores)")
+    print(f"  compiled loop : {fig['compiled_loop_cpu_s']:7.3f} s CPU, "
+          f"{fig['compiled_loop_wall_s']:.3f} s wall "
+          f"({fig['realtime_factor_compiled']:.0f}x real time on one core, "
           f"{fig['loop_per_sim_s_ms']:.2f} ms per simulated s)")
-    print(f"  plant alone   : {fig['plant_alone_wall_s']:7.3f} s wall "
+    print(f"  plant alone   : {fig['plant_alone_cpu_s']:7.3f} s CPU, "
+          f"{fig['plant_alone_wall_s']:.3f} s wall "
           f"({fig['plant_per_sim_s_ms']:.2f} ms per simulated s)")
-    print(f"  ratio loop / plant per simulated second: {fig['ratio_loop_over_plant']:.2f}")
-    print(f"  python loop   : {fig['python_loop_wall_s']:7.3f} s wall "
-          f"({fig['speedup_over_python']:.1f}x slower than compiled); "
+    print(f"  ratio loop / plant per simulated second: {fig['ratio_loop_over_plant']:.2f} "
+          f"(wall: {fig['ratio_loop_over_plant_wall']:.2f})")
+    print(f"  python loop   : {fig['python_loop_cpu_s']:7.3f} s CPU "
+          f"({fig['speedup_over_python']:.1f}x the compiled loop); "
           f"max |e_y difference| {fig['max_abs_e_y_difference_m']:.1e} m")
     if args.reproduce:
         print(f"  lpvlane reproduce: first run (fresh numba cache) "

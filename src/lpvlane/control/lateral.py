@@ -12,9 +12,23 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from lpvlane.errors import ParameterError
+
+
+@numba.njit(cache=True)
+def gain_dot(xi: np.ndarray, gains: np.ndarray, x: np.ndarray) -> float:
+    """``(sum_p xi_p K_p) x`` for gains (P, n), summed in index order (the compiled loop's
+    arithmetic, shared with :meth:`ScheduledStateFeedback.steer`)."""
+    d = 0.0
+    for i in range(x.shape[0]):
+        g = 0.0
+        for p in range(xi.shape[0]):
+            g += xi[p] * gains[p, i]
+        d += g * x[i]
+    return d
 
 
 @dataclass
@@ -51,7 +65,7 @@ class ScheduledStateFeedback:
     def __post_init__(self) -> None:
         if not (self.steer_limit_rad > 0 and math.isfinite(self.steer_limit_rad)):
             raise ParameterError("steer_limit_rad", self.steer_limit_rad, "> 0 rad (finite)")
-        self._gains = np.asarray(self.scheduler.gains, float).reshape(-1, 4)
+        self._gains = np.ascontiguousarray(np.asarray(self.scheduler.gains, float).reshape(-1, 4))
         self.reset()
 
     def reset(self) -> None:
@@ -59,18 +73,22 @@ class ScheduledStateFeedback:
         self.last_xi = None
         self._outside0 = int(getattr(self.scheduler, "outside_count", 0))
 
-    def gain(self, theta: np.ndarray) -> np.ndarray:
-        """Scheduled gain K(theta) (shape (4,)) and update of the outside counter."""
-        xi = self.scheduler.xi(theta)
+    def _schedule(self, theta: np.ndarray) -> np.ndarray:
+        xi = np.ascontiguousarray(self.scheduler.xi(theta), dtype=np.float64)
         self.stats.samples_outside_polytope = (
             int(getattr(self.scheduler, "outside_count", 0)) - self._outside0)
         self.last_xi = xi
-        return xi @ self._gains
+        return xi
+
+    def gain(self, theta: np.ndarray) -> np.ndarray:
+        """Scheduled gain K(theta) (shape (4,)) and update of the outside counter."""
+        return self._schedule(theta) @ self._gains
 
     def steer(self, x: np.ndarray, theta: np.ndarray) -> float:
         """Steering command [rad] for error state ``x`` and scheduling vector ``theta``."""
         self.stats.steps += 1
-        delta = float(self.gain(theta) @ x)
+        xi = self._schedule(theta)
+        delta = float(gain_dot(xi, self._gains, np.ascontiguousarray(x, dtype=np.float64)))
         if not math.isfinite(delta):
             raise ParameterError("steering command", delta, "finite (check the state estimate)")
         if abs(delta) > self.steer_limit_rad:

@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from lpvlane.conventions import GRAVITY_MPS2
@@ -69,8 +70,38 @@ class SpeedProfile:
 
     def at(self, s_m: float) -> tuple[float, float]:
         """(desired speed [m/s], desired acceleration [m/s^2]) at arc length ``s_m``."""
-        return (float(np.interp(s_m, self.s_m, self.speed_mps)),
-                float(np.interp(s_m, self.s_m, self.accel_mps2)))
+        s = float(s_m)
+        return (interp_scalar(s, self.s_m, self.speed_mps),
+                interp_scalar(s, self.s_m, self.accel_mps2))
+
+
+@numba.njit(cache=True)
+def interp_scalar(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
+    """``numpy.interp(x, xp, fp)`` for one point, with numpy's branches and arithmetic (shared
+    by :meth:`SpeedProfile.at` and the compiled closed loop)."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:  # largest j with xp[j] <= x
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    j = lo
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(r) and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return r
 
 
 def plan_speed(road, veh: VehicleParams, settings: SpeedPlanSettings = SpeedPlanSettings(),
@@ -136,40 +167,65 @@ class SpeedPDSettings:
         check_range("decel_max_mps2", self.decel_max_mps2, 0.0, 15.0, low_open=True, context=c)
 
 
+#: Layouts of the PD kernel :func:`pd_force`: state and parameters.
+PDS_PREV_ERR, PDS_D_ERR, PDS_HAS_PREV = range(3)
+PDS_SIZE = 3
+(PDP_KP, PDP_KD, PDP_TAUF, PDP_AMAX, PDP_DMAX, PDP_FF, PDP_MASS, PDP_DRAG, PDP_ROLL) = range(9)
+PDP_SIZE = 9
+
+
+@numba.njit(cache=True)
+def pd_force(state: np.ndarray, params: np.ndarray, speed_mps: float, target_mps: float,
+             target_accel_mps2: float, dt_s: float) -> float:
+    """One PD step (layouts ``PDS_*``, ``PDP_*``): longitudinal force command [N]."""
+    err = target_mps - speed_mps
+    if state[PDS_HAS_PREV] != 0.0 and dt_s > 0:
+        raw = (err - state[PDS_PREV_ERR]) / dt_s
+        a = dt_s / (params[PDP_TAUF] + dt_s)
+        state[PDS_D_ERR] += a * (raw - state[PDS_D_ERR])
+    state[PDS_PREV_ERR] = err
+    state[PDS_HAS_PREV] = 1.0
+    acc = params[PDP_KP] * err + params[PDP_KD] * state[PDS_D_ERR]
+    force_ff = 0.0
+    if params[PDP_FF] != 0.0:
+        acc += target_accel_mps2
+        force_ff = params[PDP_DRAG] * speed_mps ** 2 + params[PDP_ROLL]
+    acc = min(max(acc, -params[PDP_DMAX]), params[PDP_AMAX])
+    return params[PDP_MASS] * acc + force_ff
+
+
 class SpeedPD:
-    """Discrete PD speed controller commanding the total longitudinal force [N]."""
+    """Discrete PD speed controller commanding the total longitudinal force [N].
+
+    The arithmetic is the numba kernel :func:`pd_force` (shared with the compiled loop);
+    ``state`` and ``params`` are its arrays.
+    """
 
     def __init__(self, veh: VehicleParams, settings: SpeedPDSettings = SpeedPDSettings()) -> None:
         self.veh = veh
         self.settings = settings
+        st = settings
+        p = np.zeros(PDP_SIZE)
+        p[PDP_KP], p[PDP_KD], p[PDP_TAUF] = st.kp_1ps, st.kd, st.derivative_filter_s
+        p[PDP_AMAX], p[PDP_DMAX] = st.accel_max_mps2, st.decel_max_mps2
+        p[PDP_FF] = 1.0 if st.feedforward else 0.0
+        p[PDP_MASS] = veh.mass_kg
+        p[PDP_DRAG] = 0.5 * AIR_DENSITY_KGPM3 * veh.drag_area_m2
+        p[PDP_ROLL] = veh.rolling_resistance_coeff * veh.mass_kg * GRAVITY_MPS2
+        self.params = p
         self.reset()
 
     def reset(self) -> None:
-        self._prev_err: float | None = None
-        self._d_err = 0.0
+        self.state = np.zeros(PDS_SIZE)
 
     def resistance_n(self, speed_mps: float) -> float:
         """Drag plus rolling resistance at ``speed_mps`` [N] (for feed-forward)."""
-        v = self.veh
-        return (0.5 * AIR_DENSITY_KGPM3 * v.drag_area_m2 * speed_mps**2
-                + v.rolling_resistance_coeff * v.mass_kg * GRAVITY_MPS2)
+        return float(self.params[PDP_DRAG] * speed_mps**2 + self.params[PDP_ROLL])
 
     def command(self, speed_mps: float, target_mps: float, target_accel_mps2: float,
                 dt_s: float) -> float:
         """Longitudinal force command [N] (positive drive, negative brake)."""
         if not (math.isfinite(speed_mps) and math.isfinite(target_mps)):
             raise ParameterError("speed", (speed_mps, target_mps), "finite values [m/s]", "SpeedPD")
-        st = self.settings
-        err = target_mps - speed_mps
-        if self._prev_err is not None and dt_s > 0:
-            raw = (err - self._prev_err) / dt_s
-            a = dt_s / (st.derivative_filter_s + dt_s)
-            self._d_err += a * (raw - self._d_err)
-        self._prev_err = err
-        acc = st.kp_1ps * err + st.kd * self._d_err
-        force_ff = 0.0
-        if st.feedforward:
-            acc += target_accel_mps2
-            force_ff = self.resistance_n(speed_mps)
-        acc = min(max(acc, -st.decel_max_mps2), st.accel_max_mps2)
-        return self.veh.mass_kg * acc + force_ff
+        return pd_force(self.state, self.params, float(speed_mps), float(target_mps),
+                        float(target_accel_mps2), float(dt_s))

@@ -21,6 +21,8 @@ import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, lane_estimator_update
 from lpvlane.control.feedforward import curvature_at, feedforward_reference
+from lpvlane.control.lateral import gain_dot
+from lpvlane.control.speed import interp_scalar, pd_force
 from lpvlane.control.stiffness import stiffness_estimator_step
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
@@ -28,16 +30,14 @@ from lpvlane.plant import _numba_cache  # noqa: F401  (cache stamps cover inline
 from lpvlane.road import _kernel as RK
 
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
- P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_KP, P_KD, P_TAUF, P_AMAX, P_DMAX, P_MASS,
- P_DRAGC, P_RRC, P_DT_PLANT, P_WINDOW, P_LANE_BOUND, P_CAM_TIMEOUT, P_TAU_ASSUMED,
- P_FF_PREVIEW, P_FF_MAXPREV) = range(27)
-N_PRM = 27
+ P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_DT_PLANT, P_WINDOW, P_LANE_BOUND,
+ P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV) = range(19)
+N_PRM = 19
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
- Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_PD_FF, Q_NBUF, Q_ESTIMATED, Q_FF) = range(15)
-N_IP = 15
-(W_SHINT, W_TPLANT, W_STEER, W_FX, W_PREV_ERR, W_DERR, W_HAS_PREV, W_TFRAME,
- W_LAST_FRAME_T) = range(9)
-N_WS = 9
+ Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF) = range(14)
+N_IP = 14
+W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T = range(6)
+N_WS = 6
 (I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
  I_NEED_FRAME, I_HAS_XI, I_FF_SINGULAR, I_FF_SAT) = range(14)
 N_WI = 14
@@ -49,36 +49,6 @@ R_ERR_STEER, R_ERR_SCHEDULING, R_ERR_PLANT, R_ERR_CAMERA = 10, 11, 12, 13
 #: Held camera frame: the kernel frame layout plus its capture time and a has-frame flag.
 H_TIME = RK.N_FRAME
 H_SIZE = RK.N_FRAME + 1
-
-
-@numba.njit(cache=True)
-def _interp(x, xp, fp):
-    """``numpy.interp`` for one point (same branches and arithmetic)."""
-    n = xp.shape[0]
-    if x < xp[0]:
-        return fp[0]
-    if x > xp[n - 1]:
-        return fp[n - 1]
-    if x == xp[n - 1]:
-        return fp[n - 1]
-    lo = 0
-    hi = n - 1
-    while hi - lo > 1:          # largest j with xp[j] <= x
-        mid = (lo + hi) // 2
-        if xp[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    j = lo
-    if xp[j] == x:
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    r = slope * (x - xp[j]) + fp[j]
-    if math.isnan(r):
-        r = slope * (x - xp[j + 1]) + fp[j + 1]
-        if math.isnan(r) and fp[j] == fp[j + 1]:
-            r = fp[j]
-    return r
 
 
 @numba.njit(cache=True)
@@ -106,11 +76,11 @@ def _frame_index(t, prm):
     return int(math.floor((t - prm[P_CAM_LAT]) / prm[P_CAM_PERIOD] + 1e-9))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_hist,
              est_params, stf_state, stf_params, ff_coef, imu_noise, stiff_noise, mem_off,
              mem_scale, mem_us, sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, xi, eta,
-             prof_s, prof_v, prof_a, xp, pp, tc, work, aux, dxs, log):
+             prof_s, prof_v, prof_a, pd_state, pd_params, xp, pp, tc, work, aux, dxs, log):
     """Run control steps until the road end, the step limit, an error or a request.
 
     Returns an ``R_*`` code; ``wi[I_K]`` is the step it stopped at (for ``R_NEED_NOISE`` /
@@ -125,6 +95,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
     frame = np.zeros(RK.N_FRAME)
     xhat = np.zeros(4)
     xc = np.zeros(4)
+    xd = np.zeros(4)
     theta = np.zeros(5)
     c_est = np.zeros(2)
     ff_out = np.zeros(5)
@@ -263,14 +234,10 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                                         held[RK.F_C0 + 3], xpv)
             if not feedforward_reference(ff_coef, theta, kappa_ff, lk, ff_out):
                 wi[I_FF_SINGULAR] += 1
-        delta = 0.0
-        kx_ss = 0.0
         for i in range(4):
-            g = 0.0
-            for p in range(n_v):
-                g += xi[p] * gains[p, i]
-            delta += g * (xc[i] - ff_out[i])
-            kx_ss += g * ff_out[i]
+            xd[i] = xc[i] - ff_out[i]
+        delta = gain_dot(xi, gains, xd)
+        kx_ss = gain_dot(xi, gains, ff_out[:4])
         if not math.isfinite(delta):
             ws[W_STEER] = delta
             wi[I_K] = k
@@ -288,25 +255,12 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             steer_ff = ff_out[4] - kx_ss
         # --- speed profile and PD ------------------------------------------------------------
         if ip[Q_SPEED_CONTROL] != 0:
-            v_des = _interp(s_m, prof_s, prof_v)
-            a_des = _interp(s_m, prof_s, prof_a)
+            v_des = interp_scalar(s_m, prof_s, prof_v)
+            a_des = interp_scalar(s_m, prof_s, prof_a)
         else:
             v_des = prm[P_CRUISE]
             a_des = 0.0
-        err = v_des - vx
-        if ws[W_HAS_PREV] != 0.0 and dt > 0:
-            raw = (err - ws[W_PREV_ERR]) / dt
-            a = dt / (prm[P_TAUF] + dt)
-            ws[W_DERR] += a * (raw - ws[W_DERR])
-        ws[W_PREV_ERR] = err
-        ws[W_HAS_PREV] = 1.0
-        acc = prm[P_KP] * err + prm[P_KD] * ws[W_DERR]
-        force_ff = 0.0
-        if ip[Q_PD_FF] != 0:
-            acc += a_des
-            force_ff = prm[P_DRAGC] * vx ** 2 + prm[P_RRC]
-        acc = min(max(acc, -prm[P_DMAX]), prm[P_AMAX])
-        fx = prm[P_MASS] * acc + force_ff
+        fx = pd_force(pd_state, pd_params, vx, v_des, a_des, dt)
         # --- log -----------------------------------------------------------------------------
         if k % log_every == 0:
             mn = np.inf

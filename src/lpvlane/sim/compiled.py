@@ -24,8 +24,7 @@ from lpvlane.control.estimator import LaneStateEstimator
 from lpvlane.control.feedforward import pack_lpv
 from lpvlane.control.stiffness import StiffnessEstimator, nominal_axle_stiffness
 from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
-from lpvlane.control.speed import AIR_DENSITY_KGPM3, SpeedPD, plan_speed
-from lpvlane.conventions import GRAVITY_MPS2
+from lpvlane.control.speed import SpeedPD, plan_speed
 from lpvlane.errors import ParameterError, SchedulingError, SimulationError
 from lpvlane.lpv.membership import Membership
 from lpvlane.plant import SimResult, VehiclePlant
@@ -146,7 +145,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
     stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness)
     ff_coef = pack_lpv(lane_keeping_lpv(vehicle)) if st.feedforward else np.zeros(1)
-    pd_st = SpeedPD(vehicle, st.speed_pd).settings
+    pd = SpeedPD(vehicle, st.speed_pd)
     lateral.reset()
 
     plant = VehiclePlant(vehicle, tyre, dataclasses.replace(st.plant, log=False))
@@ -169,12 +168,6 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_STIFF_REL] = st.stiffness_noise_rel
     prm[LK.P_STEER_LIM] = lateral.steer_limit_rad
     prm[LK.P_CRUISE] = cruise
-    prm[LK.P_KP], prm[LK.P_KD], prm[LK.P_TAUF] = pd_st.kp_1ps, pd_st.kd, pd_st.derivative_filter_s
-    prm[LK.P_AMAX], prm[LK.P_DMAX] = pd_st.accel_max_mps2, pd_st.decel_max_mps2
-    prm[LK.P_MASS] = vehicle.mass_kg
-    # Same operation order as SpeedPD.resistance_n.
-    prm[LK.P_DRAGC] = 0.5 * AIR_DENSITY_KGPM3 * vehicle.drag_area_m2
-    prm[LK.P_RRC] = vehicle.rolling_resistance_coeff * vehicle.mass_kg * GRAVITY_MPS2
     prm[LK.P_DT_PLANT], prm[LK.P_WINDOW] = st.plant.dt_s, 25.0
     prm[LK.P_LANE_BOUND], prm[LK.P_CAM_TIMEOUT] = st.lane_bound_m, st.camera_timeout_s
     prm[LK.P_TAU_ASSUMED] = tau_a
@@ -196,7 +189,6 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     ip[LK.Q_STIFF_NOISE] = int(st.stiffness_noise_rel > 0.0)
     ip[LK.Q_USE_TRUE] = int(st.use_true_state)
     ip[LK.Q_SPEED_CONTROL] = int(st.speed_control)
-    ip[LK.Q_PD_FF] = int(pd_st.feedforward)
     ip[LK.Q_ESTIMATED] = int(st.scheduling == "estimated")
     ip[LK.Q_FF] = int(st.feedforward)
 
@@ -230,8 +222,9 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     while True:
         code = LK.run_loop(
             prm, ip, ws, wi, geo, offsets, noise, poses, held, est.state, est.hist, est.params,
-            stiff.state, stiff.params, ff_coef, imu_noise, stiff_noise, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
-            bx_bits, gains, xi, eta, profile.s_m, profile.speed_mps, profile.accel_mps2,
+            stiff.state, stiff.params, ff_coef, imu_noise, stiff_noise, m_off, m_scale, m_us,
+            sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, xi, eta, profile.s_m,
+            profile.speed_mps, profile.accel_mps2, pd.state, pd.params,
             plant._x, plant._p, plant._c, plant._work, plant._aux, plant._dx, log)
         if code == LK.R_NEED_NOISE:
             k0 = int(wi[LK.I_NEED_FRAME])
