@@ -198,3 +198,28 @@ def test_simulate_checks_every_plant_parameter(work, capsys):
     shutil.copy(work / "lti.json", work / "lti2.json")
     cli_fails(_simulate(work, "lti2.json", "--config", str(work / "cfg.toml")), capsys, work,
               "ford_escort", "vehicle.")
+
+
+# --- reproduce -------------------------------------------------------------------------------
+def test_reproduce_with_infeasible_synthesis_exits_non_zero(tmp_path, capsys):
+    """#14 item 12: no controllers and no runs is an error, not exit 0; nothing is swapped in."""
+    import warnings
+
+    from lpvlane.cli import main
+    from lpvlane.errors import ConfigError
+    from lpvlane.outdir import require_complete
+
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("workers = 1\n[collect]\nn_roads = 1\nroad_length_m = 1000.0\n"
+                   "[synthesis]\nalpha = 15.0\n")
+    out = tmp_path / "rep"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["reproduce", "--config", str(cfg), "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc != 0 and len(lines) == 1 and "Traceback" not in err
+    assert "design lti is infeasible" in lines[0] and "alpha = 15" in lines[0]
+    assert sorted(p.name for p in out.iterdir()) == [".lpvlane.lock"]  # staging removed
+    with pytest.raises(ConfigError):
+        require_complete(out)
