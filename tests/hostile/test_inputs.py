@@ -30,7 +30,10 @@ def test_truncated_theta_npz(work, capsys):
     (work / "theta.npz").write_bytes(raw[: len(raw) // 2])  # BadZipFile
     cli_fails(_design(work, "reduction.json", "--theta", str(work / "theta.npz")), capsys, work,
               str(work / "theta.npz"), "truncated or not an .npz archive")
-    (work / "theta.npz").write_bytes(raw[:30])  # EOFError territory
+    (work / "empty.npz").write_bytes(b"")  # EOFError inside numpy
+    cli_fails(_design(work, "reduction.json", "--theta", str(work / "empty.npz")), capsys, work,
+              str(work / "empty.npz"), "truncated or not an .npz archive")
+    (work / "theta.npz").write_bytes(raw[:30])
     cli_fails(["reduce", str(work / "theta.npz"), "--out", str(work / "r2.json")], capsys, work,
               str(work / "theta.npz"))
 
