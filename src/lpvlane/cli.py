@@ -202,7 +202,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         # The report is built in the run's staging folder, before it is swapped in.
         suite = getattr(args, "suite", None)
         results = reproduce(st, args.out, prog,
-                            finish=lambda d: build_report(d, suite_dir=suite))
+                            finish=lambda d: build_report(d, suite_dir=suite,
+                                                          final_dir=args.out))
         page = Path(args.out) / "report.html"
     finally:
         prog.close()

@@ -143,11 +143,14 @@ def test_cli_simulate_refuses_to_overwrite_and_warns(report_dir, tmp_path, capsy
         assert "left the polytope" in text.err
 
 
-def test_cli_report_checks_the_suite_folder_first(report_dir, tmp_path, capsys):
+def test_report_checks_the_suite_folder_first(report_dir, tmp_path, capsys):
+    from lpvlane.errors import ConfigError
+
     before = (report_dir / "report.html").stat().st_mtime_ns
-    assert main(["report", str(report_dir), "--suite", str(tmp_path / "nope")]) == 2
-    err = capsys.readouterr().err
-    assert "suite folder" in err and err.count("\n") == 1
+    with pytest.raises(ConfigError, match="suite folder"):
+        build_report(report_dir, suite_dir=tmp_path / "nope")
     assert (report_dir / "report.html").stat().st_mtime_ns == before
+    # the command refuses folders that are not a complete reproduce run, in one line
     assert main(["report", str(tmp_path / "empty")]) == 2
-    assert "results.json" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "empty" in err

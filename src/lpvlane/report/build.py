@@ -70,13 +70,16 @@ def find_suite(out: Path, suite_dir: str | Path | None = None) -> Path | None:
     return None
 
 
-def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Path:
+def build_report(out_dir: str | Path, suite_dir: str | Path | None = None,
+                 final_dir: str | Path | None = None) -> Path:
     """Draw every figure into ``OUT/figures`` and write ``OUT/report.html``.
 
     Parameters
     ----------
-    out_dir : the folder of ``lpvlane reproduce``.
-    suite_dir : a scenario-suite output folder to link (default: ``OUT/suite`` if present).
+    out_dir : the folder of ``lpvlane reproduce`` (or its staging folder).
+    suite_dir : a scenario-suite output folder to link (default: ``FINAL/suite`` if present).
+    final_dir : where report.html will be read from once the run is committed (default
+        ``out_dir``); links to files outside the run are relative to it.
     """
     from lpvlane.experiments.collect import read_theta
 
@@ -85,7 +88,10 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Pa
     if not res_path.exists():
         raise ConfigError(f"{res_path} not found: run `lpvlane reproduce --out {out}` first")
     results = json.loads(res_path.read_text())
-    suite = find_suite(out, suite_dir)  # a wrong --suite fails before any drawing
+    final = Path(final_dir) if final_dir is not None else out
+    suite = find_suite(final, suite_dir)  # a wrong --suite fails before any drawing
+    if suite is not None:
+        suite = suite.resolve()
     sims = {}
     for name in results.get("runs", {}):
         p = out / "runs" / f"{name}.parquet"
@@ -132,4 +138,5 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None) -> Pa
             campaign = json.loads((out / "campaign.json").read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise ConfigError(f"{out / 'campaign.json'}: unreadable ({exc})") from None
-    return write_report(out, results, figures, campaign=campaign, suite_dir=suite)
+    return write_report(out, results, figures, campaign=campaign, suite_dir=suite,
+                        link_base=final)

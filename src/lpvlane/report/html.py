@@ -147,12 +147,12 @@ def _campaign_html(campaign: dict | None) -> str:
                       "LPV reduced e_y RMS / max [m]", "RMS reduction [%]"], rows))
 
 
-def _suite_html(out: Path, suite_dir: Path | None) -> str:
+def _suite_html(base: Path, suite_dir: Path | None) -> str:
     if suite_dir is None:
         return ""
     import os
 
-    rel = Path(os.path.relpath(suite_dir, out))
+    rel = Path(os.path.relpath(Path(suite_dir).resolve(), Path(base).resolve()))
     pages = sorted(p for p in suite_dir.glob("*.html"))
     items = "".join(f'<li><a href="{html.escape(str(rel / p.name))}">{html.escape(p.name)}</a>'
                     f"</li>" for p in pages)
@@ -192,13 +192,15 @@ def _suite_summary_html(path: Path) -> str:
 
 
 def write_report(out_dir: str | Path, results: dict, figures: dict[str, str],
-                 campaign: dict | None = None, suite_dir: Path | None = None) -> Path:
+                 campaign: dict | None = None, suite_dir: Path | None = None,
+                 link_base: str | Path | None = None) -> Path:
     """Write ``report.html`` into ``out_dir``; ``figures`` maps captions to relative paths.
 
     ``campaign`` is the content of campaign.json and ``suite_dir`` a scenario-suite output
-    folder to link, both shown when given.
+    folder to link (relative to ``link_base``, default ``out_dir``), both shown when given.
     """
     out = Path(out_dir)
+    base = Path(link_base) if link_base is not None else out
     runs = results.get("runs", {})
     red = results.get("reduction", {})
     paper = results.get("paper", {})
@@ -274,7 +276,7 @@ roll and load transfer), checked against CommonRoad's multi-body model
 <h2>Figures</h2>
 {figs}
 {_campaign_html(campaign)}
-{_suite_html(out, suite_dir)}
+{_suite_html(base, suite_dir)}
 <h2>Rerun</h2>
 <p>Every stage's artefact is in this folder: <code>theta.npz</code> (collection),
 <code>reduction.json</code>, <code>controllers/*.json</code>, <code>runs/*.parquet</code>,
