@@ -42,8 +42,11 @@ DEFAULT_VARIANTS: tuple[dict, ...] = (
 
 
 def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT_VARIANTS,
-                 config: str | None = None) -> list[dict]:
-    """Redesign and rerun lti / lpv-reduced for each variant; returns one row per variant."""
+                 config: str | None = None, progress=None) -> list[dict]:
+    """Redesign and rerun lti / lpv-reduced for each variant; returns one row per variant.
+
+    ``progress`` (optional callable taking a str) is told after every variant.
+    """
     from lpvlane.experiments.design import run_design
     from lpvlane.synthesis import SynthesisSettings
 
@@ -84,6 +87,10 @@ def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT
             a, b = row["lti"].get("ey_rms_m"), row["lpv_reduced"].get("ey_rms_m")
             row["ey_rms_reduction_pct"] = 100.0 * (a - b) / a if a and b is not None else None
             rows.append(row)
+            if progress is not None:
+                red = row["ey_rms_reduction_pct"]
+                progress(f"campaign variant {len(rows)}/{len(variants)} {row['variant']}: RMS "
+                         f"e_y reduction " + (f"{red:.1f} %" if red is not None else "-"))
     return rows
 
 
@@ -103,7 +110,10 @@ def format_rows(rows: list[dict]) -> str:
 
 
 def cli_campaign(args) -> int:
-    rows = run_campaign(args.reproduce_dir, config=args.config)
+    import sys
+
+    rows = run_campaign(args.reproduce_dir, config=args.config,
+                        progress=lambda text: print(text, file=sys.stderr, flush=True))
     out = Path(args.out) if args.out else Path(args.reproduce_dir) / "campaign.json"
     atomic_write_json(out, {"rows": rows})
     from lpvlane.outdir import register_output
