@@ -45,7 +45,8 @@ def lqr_gains(lpv: AffineLPV, vertices_theta: np.ndarray, q_diag, r: float) -> n
 
 
 def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
-                         margin: float, rel_tol: float = 0.05, pairs=None, gain_index=None):
+                         margin: float, rel_tol: float = 0.05, pairs=None, gain_index=None,
+                         gain_bound: float | None = None):
     """P, tau and the largest alpha (bisection) for which the paper's P-form conditions hold
     with FIXED gains K (every pair, as :func:`lpvlane.synthesis.certificate.certify` checks).
 
@@ -69,11 +70,17 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
         top = acl.T @ P + P @ acl + al * P + tau * gamma**2 * eye
         return cp.bmat([[top, P], [P, -tau * eye]])
 
-    cons = [P >> eye, P << 1e6 * eye]
+    # Same normalisation and gain bound as the synthesis (re-checked in controller.json): the
+    # unit ball of scaled initial states inside {x~' P~ x~ <= 1} (P~ <= I) and
+    # |K x| <= gain_bound on it ([[u^2, K~], [K~', P~]] >= 0).
+    cons = [P >> 1e-6 * eye, P << eye]
+    if gain_bound is not None:
+        for kq in Ks:
+            cons.append(cp.bmat([[np.array([[gain_bound**2]]), kq], [kq.T, P]]) >> 0)
     for p, q in prs:
         m = phi(p, q) if p == q else phi(p, q) + phi(q, p)
         cons.append(0.5 * (m + m.T) << -1e-6 * np.eye(2 * n))
-    prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+    prob = cp.Problem(cp.Minimize(-cp.lambda_min(P)), cons)
 
     def solve(a):
         al.value = a
@@ -208,25 +215,35 @@ def design_lqr_scheduled(reduction: dict, lpv: AffineLPV, settings, theta_data=N
     try:
         alpha, P, tau, rep = analysis_certificate(A, B, K, state_scale=s.state_scale,
                                                   gamma=gamma, alpha_hi=s.alpha_search_max,
-                                                  margin=s.certificate_margin)
+                                                  margin=s.certificate_margin,
+                                                  gain_bound=s.gain_bound_rad)
     except InfeasibleError:
         gamma = 0.0
         alpha, P, tau, rep = analysis_certificate(A, B, K, state_scale=s.state_scale,
                                                   gamma=gamma, alpha_hi=s.alpha_search_max,
-                                                  margin=s.certificate_margin)
-    norm = reduction["normalization"]
-    off, sc = np.asarray(norm["offset"], float), np.asarray(norm["scale"], float)
-    basis = np.zeros((off.size, 1))
-    basis[0, 0] = 1.0
-    ve = ((vt - off) / sc) @ basis
+                                                  margin=s.certificate_margin,
+                                                  gain_bound=s.gain_bound_rad)
+    # 1-D scheduling on the line through the two design points in normalised theta
+    # (offset = the low-speed point, U_s = the unit direction): eta runs from 0 at the low to
+    # |.| at the high speed, so K is linear in eta, i.e. (mostly) in V_x; the vertex set is
+    # consistent with N^-1(U_s eta) as controller.json's re-check requires.
+    sc = np.asarray(reduction["normalization"]["scale"], float)
+    off = vt[0].copy()
+    direc = (vt[1] - vt[0]) / sc
+    length = float(np.linalg.norm(direc))
+    basis = (direc / length).reshape(-1, 1)
+    ve = np.array([[0.0], [length]])
+    red_line = dict(reduction, normalization={"method": "lqr-line", "offset": off.tolist(),
+                                              "scale": sc.tolist()})
     res = {"gains": K, "P": P, "tau": tau, "report": rep, "gamma": gamma, "gamma_max": None,
            "alpha_max": alpha, "compile_s": 0.0, "solve_s": time.perf_counter() - t0,
            "lmi_count": 3, "solver": "CLARABEL", "status": "analysis",
            "objective_value": None}
-    sched = _reduced_schedule(reduction, vt, basis, ve)
+    sched = _reduced_schedule(red_line, vt, basis, ve)
     d = _finish("lqr-scheduled", s.replace(alpha=alpha), res, A, B, vt, ve, "simplex", lpv,
                 theta_data, sched, kappa_max)
     d.extra["U_s"] = basis.tolist()
+    d.extra["normalization"] = red_line["normalization"]
     d.extra["lqr"] = {"state_weights": list(s.lqr_state_weights),
                       "input_weight": s.lqr_input_weight,
                       "speeds_mps": vt[:, 0].tolist()}

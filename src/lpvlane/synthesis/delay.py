@@ -7,10 +7,11 @@ computed command and the actuator. With the gains fixed the closed loop
 delay line, whose dynamics do not depend on theta), so a common Lyapunov matrix certifies the
 whole polytope, for any time variation of the scheduling parameters, with one LMI per vertex:
 
-    [[X,          A_p X],
-     [X A_p',     X    ]]  >=  eps |X| I,      X >= I          (X = P^-1, V = z' P z).
+    X - A_p X A_p' > 0,   X >= I                              (X = P^-1, V = z' P z),
 
-(A Schur complement gives ``X - A_p X A_p' > 0``, i.e. ``A_p' P A_p < P``.)
+solved in the delta-operator form ``A_p = I + T D_p``,
+``[[-(D_p X + X D_p'), sqrt(T) D_p X], [sqrt(T) X D_p', X]] >= eps |X| I`` (equivalent by a
+Schur complement, and well conditioned at 100 Hz where ``A_p`` is close to I).
 
 The certified delay margin is ``d_max * T``: the largest integer ``d`` (bisection) for which the
 LMIs are feasible *and* the numpy re-check with the returned ``X`` passes. The per-vertex
@@ -118,14 +119,21 @@ def _lmi_feasible(A, B, E, K, d: int, dt_s: float, tau_s: float, state_scale, so
     lay = Layout([VarSpec("X", "sym", n), VarSpec("t", "scalar", 1)])
     eye2 = np.eye(2 * n)
 
+    # Delta-operator form (well conditioned at fast sampling, where A_p = I + T D_p is close
+    # to I): X - A X A' > 0  <=>  [[-(D X + X D'), sqrt(T) D X], [sqrt(T) X D', X]] > 0.
+    dmat = (acl_s - np.eye(n)[None]) / dt_s
+    rt = np.sqrt(dt_s)
+
     def fun(v, par):
         x = v["X"]
         tt = v["t"][:, None, None]
         mats = []
-        for a in acl_s:
-            ax = a[None] @ x
-            mats.append(np.block([[x, ax], [np.swapaxes(ax, 1, 2), x]]) - eps * tt * eye2)
-        mats.append(np.block([[x - np.eye(n)[None] * 0.0, np.zeros((x.shape[0], n, n))],
+        for dp in dmat:
+            dx = dp[None] @ x
+            m = np.block([[-(dx + np.swapaxes(dx, 1, 2)), rt * dx],
+                          [rt * np.swapaxes(dx, 1, 2), x]])
+            mats.append(m - eps * tt * eye2)
+        mats.append(np.block([[x, np.zeros((x.shape[0], n, n))],
                               [np.zeros((x.shape[0], n, n)), tt * np.eye(n) - x]]))
         return np.stack(mats, axis=1)
 
@@ -139,7 +147,8 @@ def _lmi_feasible(A, B, E, K, d: int, dt_s: float, tau_s: float, state_scale, so
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                prob.solve(solver=solver)
+                opts = {"max_iters": 5000} if solver == "SCS" else {}
+                prob.solve(solver=solver, **opts)
         except (cp.SolverError, ValueError, ZeroDivisionError):
             continue
         if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and zv.value is not None:
@@ -187,3 +196,29 @@ def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05
     return DelayMargin(certified_steps=best, certified_s=best * dt_s, vertex_steps=vsteps,
                        dt_s=dt_s, actuator_tau_s=actuator_tau_s, max_steps=max_steps, X=best_x,
                        recheck_max_eig=rec, solves=solves, wall_s=time.perf_counter() - t0)
+
+
+def verify_delay_margin(ctx, rep) -> list[str]:
+    """controller.json re-check (registered in :mod:`lpvlane.synthesis.export`): the stored
+    delay-margin Lyapunov matrix ``X`` certifies ``certified_steps`` for the stored gains on
+    vertex models rebuilt from the vehicle numbers (``ctx.A, ctx.B, ctx.E``); the per-vertex
+    margins are recomputed. Returns the reasons it fails (empty when it holds)."""
+    dm = ctx.data.get("delay_margin") or {}
+    out: list[str] = []
+    steps = dm.get("certified_steps")
+    K = np.asarray(ctx.data["gains"], float).reshape(-1, 1, 4)
+    dt, tau = float(dm["dt_s"]), float(dm["actuator_tau_s"])
+    if steps:
+        if dm.get("X") is None:
+            return ["delay_margin: certified_steps without X"]
+        lam = recheck_delay(ctx.A, ctx.B, ctx.E, K, int(steps), np.asarray(dm["X"], float),
+                            dt, tau)
+        if not lam < 0:
+            out.append(f"delay_margin: max eig(A X A' - X)/|X| = {lam:.3e} >= 0 at "
+                       f"{steps} steps")
+    vs = dm.get("vertex_steps")
+    if vs is not None:
+        again = vertex_margin_steps(ctx.A, ctx.B, ctx.E, K, int(dm["max_steps"]), dt, tau)
+        if list(again) != [int(v) for v in vs]:
+            out.append(f"delay_margin: vertex margins {again} != stored {vs}")
+    return out

@@ -1,0 +1,79 @@
+"""Robust design kinds, baselines and the certified delay margin (issue #10). Small problems."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synthesis_data import make_reduction, make_theta
+
+from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
+from lpvlane.synthesis.delay import delay_margin, recheck_delay, vertex_margin_steps
+from lpvlane.synthesis.design import DESIGN_KINDS, design, vertex_models
+from lpvlane.synthesis.export import load_controller
+from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
+
+FAST = SynthesisSettings(delay_margin_max_s=0.04)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    veh = load_vehicle("bmw_320i")
+    theta = make_theta(200)
+    # m = 1: the eta interval's ends map to physical thetas (the synthetic corner simplex of
+    # m = 3 extrapolates to V < 0, where no single gain exists)
+    return veh, lane_keeping_lpv(veh), theta, make_reduction(theta, m=1)
+
+
+def test_names_registered():
+    for k in ("lti", "lpv-full", "lpv-reduced", "lpv-reduced-robust", "lpv-full-robust",
+              "lti-robust", "lqr-scheduled"):
+        assert k in DESIGN_KINDS
+
+
+def test_delay_margin_certificate_and_recheck(setup):
+    veh, lpv, theta, red = setup
+    # physical vertices (the synthetic corner simplex extrapolates to V < 0)
+    vt = theta[[np.argmin(theta[:, 0]), np.argmax(theta[:, 0]), 0]]
+    A, B, E = vertex_models(lpv, vt)
+    K = np.repeat(np.array([[[-0.045, -0.010, -0.275, -0.099]]]), len(vt), axis=0)
+    dm = delay_margin(A, B, E, K, max_steps=4)
+    assert dm.certified_steps >= 1
+    assert dm.certified_steps <= min(dm.vertex_steps)      # polytope <= every frozen vertex
+    assert dm.recheck_max_eig < 0
+    # the numpy re-check fails for a wrong Lyapunov matrix and for a flipped gain
+    assert recheck_delay(A, B, E, K, dm.certified_steps, -dm.X, 0.01, 0.05) > 0
+    assert recheck_delay(A, B, E, -K, dm.certified_steps, dm.X, 0.01, 0.05) > 0
+    # a destabilising gain has no margin at all
+    assert vertex_margin_steps(A, B, E, -K, 3, 0.01, 0.05) == [0] * len(vt)
+
+
+def test_lti_robust_one_gain_and_verify(setup):
+    veh, lpv, theta, red = setup
+    d = design("lti-robust", red, lpv, FAST, theta)
+    assert d.kind == "lti-robust" and d.certified
+    g = d.gains.reshape(-1, 4)
+    assert np.allclose(g, g[0])                             # one gain at every vertex
+    data = controller_dict(d, veh, red)
+    assert data["design"] == "lti-robust" and data["delay_margin"] is not None
+    assert verify_controller_json(data).certified
+    ctrl = load_controller(data)
+    assert np.allclose(ctrl.gain(theta[0]), g[0])
+
+
+def test_lqr_scheduled_interpolates_in_speed(setup):
+    veh, lpv, theta, red = setup
+    d = design("lqr-scheduled", red, lpv, FAST, theta)
+    data = controller_dict(d, veh, red)
+    assert verify_controller_json(data).certified
+    ctrl = load_controller(data)
+    vt = d.vertices_theta                       # LQR design points at the speed range ends
+    assert vt[0, 0] == pytest.approx(theta[:, 0].min()) and vt[1, 0] > vt[0, 0]
+    assert np.allclose(ctrl.gain(vt[0]), d.gains[0]) and np.allclose(ctrl.gain(vt[1]), d.gains[1])
+    mid = 0.5 * (vt[0] + vt[1])
+    assert np.allclose(ctrl.gain(mid), 0.5 * (d.gains[0] + d.gains[1]))
+    # a delay-margin file whose Lyapunov matrix was tampered with is rejected
+    if data["delay_margin"]["certified_steps"]:
+        bad = dict(data, delay_margin=dict(data["delay_margin"],
+                                           X=(-np.array(data["delay_margin"]["X"])).tolist()))
+        assert not verify_controller_json(bad).certified
