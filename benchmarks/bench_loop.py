@@ -102,8 +102,11 @@ def reproduce_times() -> dict:
         exe = [sys.executable, "-m", "lpvlane.cli", "reproduce", "--no-progress"]
         for label in ("first_run_s", "warm_run_s"):
             t0 = time.perf_counter()
-            subprocess.run(exe + ["--out", os.path.join(tmp, label)], env=env, check=True,
-                           stdout=subprocess.DEVNULL)
+            proc = subprocess.run(exe + ["--out", os.path.join(tmp, label)], env=env,
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"lpvlane reproduce exited {proc.returncode}: "
+                                   f"{(proc.stderr or proc.stdout).strip()[-500:]}")
             out[label] = time.perf_counter() - t0
     return out
 

@@ -61,20 +61,30 @@ class _DependentMixin:
         return super().from_function(py_func, py_file)  # type: ignore[misc]
 
 
-class DependentUserCacheLocator(_DependentMixin, caching.UserProvidedCacheLocator):
-    """``NUMBA_CACHE_DIR`` locator with the dependency stamp."""
-
-
-class DependentInTreeCacheLocator(_DependentMixin, caching.InTreeCacheLocator):
-    """``__pycache__`` locator with the dependency stamp."""
+def _base(name: str):
+    """numba's locator class ``name`` (``_name`` in numba < 0.61), or None."""
+    return getattr(caching, name, None) or getattr(caching, "_" + name, None)
 
 
 def install() -> None:
-    """Put the dependent locators first in numba's locator list (idempotent)."""
-    classes = caching.CacheImpl._locator_classes
-    for cls in (DependentInTreeCacheLocator, DependentUserCacheLocator):
-        if cls not in classes:
+    """Put the dependent locators first in numba's locator list (idempotent).
+
+    Uses numba's (private) locator list, ``CacheImpl`` in numba 0.68 (``_CacheImpl`` before);
+    if neither exists the default stamps stay (then clear ``__pycache__`` after kernel edits).
+    """
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list) or any(c in _INSTALLED for c in classes):
+        return
+    for name in ("InTreeCacheLocator", "UserProvidedCacheLocator"):
+        base = _base(name)
+        if base is not None:
+            cls = type("Dependent" + name, (_DependentMixin, base), {"__module__": __name__})
+            _INSTALLED.append(cls)
             classes.insert(0, cls)
+
+
+_INSTALLED: list[type] = []
 
 
 install()
