@@ -60,16 +60,17 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def dask_cluster():
-    """A real `dask scheduler` and `dask worker` (subprocesses, random free port)."""
+    """A real `dask scheduler` and two `dask worker` processes (random free port)."""
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
     kw = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
                                str(port), "--no-dashboard"], **kw)]
-    procs.append(subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nworkers", "1",
-                                   "--nthreads", "1", "--no-dashboard"], **kw))
+    for _ in range(2):
+        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nworkers", "1",
+                                       "--nthreads", "1", "--no-dashboard"], **kw))
     try:
-        yield addr
+        yield addr, procs
     finally:
         for p in procs:
             os.killpg(p.pid, signal.SIGKILL)
@@ -109,16 +110,30 @@ def test_local_cluster(first):
     assert "versions" in (first / "evaluate.log").read_text()
 
 
-def test_external_scheduler_same_rows(first, suite_file, tmp_path, dask_cluster):
+def test_external_scheduler_lost_worker_same_rows(first, suite_file, tmp_path, dask_cluster):
+    import threading
+
+    addr, procs = dask_cluster
     out = _with_designs(first, tmp_path / "b")
-    evaluate(suite_file, out, scheduler=dask_cluster, progress=False)
-    pd.testing.assert_frame_equal(_rows(out), _rows(first))  # 1 remote worker == 2 local
+    done: list = []
+    th = threading.Thread(target=lambda: done.append(
+        evaluate(suite_file, out, scheduler=addr, progress=False)))
+    th.start()
+    t0 = time.time()  # kill one of the two workers as soon as the first row is written
+    while time.time() - t0 < 60 and not list((out / "rows").glob("*.parquet")):
+        time.sleep(0.02)
+    os.killpg(procs[1].pid, signal.SIGKILL)
+    th.join(120)
+    assert done and not done[0]["task_failures"]
+    # the surviving remote worker finished the suite; rows equal the LocalCluster's
+    pd.testing.assert_frame_equal(_rows(out), _rows(first))
 
 
 def test_resume_after_sigkill(first, suite_file, tmp_path, dask_cluster):
+    addr = dask_cluster[0]
     out = _with_designs(first, tmp_path / "c")
     cmd = [str(BIN / "lpvlane"), "evaluate", str(suite_file), "--out", str(out), "--scheduler",
-           dask_cluster, "--no-progress"]
+           addr, "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
     try:
@@ -130,10 +145,10 @@ def test_resume_after_sigkill(first, suite_file, tmp_path, dask_cluster):
         p.wait(10)
     partial = len(list((out / "rows").glob("*.parquet")))
     assert 1 <= partial < 6, partial
-    summary = evaluate(suite_file, out, scheduler=dask_cluster, progress=False)
+    summary = evaluate(suite_file, out, scheduler=addr, progress=False)
     assert summary["this_invocation"]["runs_skipped_as_done"] == partial
     pd.testing.assert_frame_equal(_rows(out), _rows(first))
-    again = evaluate(suite_file, out, scheduler=dask_cluster, progress=False, report=False)
+    again = evaluate(suite_file, out, scheduler=addr, progress=False, report=False)
     assert again["this_invocation"]["runs_executed"] == 0
 
 

@@ -355,7 +355,7 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
                     controllers[dkey] = json.loads(f.read_text())
                     return True
                 ef = out / "designs" / f"{dkey}.error"
-                if ef.is_file():
+                if ef.is_file() and not force:  # --force retries failed designs
                     design_errors[dkey] = ef.read_text()
                     return True
                 return False
