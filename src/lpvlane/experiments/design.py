@@ -6,6 +6,7 @@ command-line handler (parser in :mod:`lpvlane.cli`).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -128,15 +129,22 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
         theta = read_theta_npz(data_path, n_theta=int(red["l"]))[0]
     veh, plant = design_vehicle(red, vehicle, ctx)
     lpv = lane_keeping_lpv(veh)
-    d = _design(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max)
+    # Residual-aware certificate, certified coverage and the bounded invariant set (#11);
+    # the disturbance set uses the roll-limited a_y of the default speed control.
+    from lpvlane.control.speed import SpeedSettings
+    from lpvlane.synthesis.residual import design_certified, roll_limited_ay
+
+    d = design_certified(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max,
+                         roll_limited_ay(veh, SpeedSettings().roll_max_rad))
     if out is not None:
-        write_controller_json(design_record(d, veh, red, plant), out)
+        write_controller_json(design_record(d, veh, red, plant, theta), out)
     return d
 
 
-def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict) -> dict:
+def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict,
+                  theta: np.ndarray | None = None) -> dict:
     """controller.json content: :func:`controller_dict` plus the plant parameter record."""
-    data = controller_dict(d, veh, red)
+    data = controller_dict(d, veh, red, theta_data=theta)
     data["plant"] = plant
     return data
 
@@ -152,20 +160,20 @@ def format_table(d: Design) -> str:
 
     rows = [("design", d.kind), ("vertices", d.n_vertices), ("LMIs", d.lmi_count),
             ("objective", d.objective), ("solver / status", f"{d.solver} / {d.status}"),
-            ("alpha [1/s]", d.alpha), ("alpha_max [1/s]", d.alpha_max), ("gamma", d.gamma),
+            ("alpha [1/s]", d.alpha), ("alpha_max [1/s]", d.alpha_max), ("gamma [1/s]", d.gamma),
             ("gamma_required (data)", d.gamma_required), ("gamma holds", d.gamma_holds),
             ("max eig Phi (P norm 1)", d.max_eig_phi), ("min eig P / max eig P", d.min_eig_P),
-            ("max Re eig(A_p + B_p K_p)", max(d.certificate.closed_loop_max_real)),
+            ("max Re eig(A_p + B_p K_p) [1/s]", max(d.certificate.closed_loop_max_real)),
             ("certified", d.certified), ("compile / solve [s]", f"{d.compile_s:.3f} / "
                                                                 f"{d.solve_s:.3f}"),
             ("samples outside polytope", f"{d.outside_count} of {d.n_samples}")]
     if d.invariant is not None:
         rows += [("invariant |e_yL| <= [m]", d.invariant.e_yL_max_m),
                  ("invariant |e_y| <= [m]", d.invariant.e_y_max_m),
-                 ("invariant |delta| <= [rad]", d.invariant.steer_max_rad)]
+                 ("invariant |delta| <= [deg]", math.degrees(d.invariant.steer_max_rad))]
     width = max(len(r[0]) for r in rows)
     lines = [f"{k:<{width}}  {f(v)}" for k, v in rows]
-    lines.append("gains K_p (delta = K x, x = [e_yL, de_y, e_psi, r]):")
+    lines.append("gains K_p (delta [rad] = K x, x = [e_yL m, de_y m/s, e_psi rad, r rad/s]):")
     lines += [f"  {p:2d}: " + " ".join(f"{x:+.4f}" for x in k.ravel())
               for p, k in enumerate(d.gains)]
     return "\n".join(lines)
