@@ -348,7 +348,12 @@ def _expand_matrix(m: dict, index: int, where: str) -> list[dict]:
         for (k, _), val in zip(axes, combo):
             sc[k] = val
             parts.append(label(k, val))
-        sc["name"] = "-".join(parts)
+        name = "-".join(parts)
+        n = 2
+        while any(o["name"] == name for o in out):  # labels that omit a differing key
+            name = f"{'-'.join(parts)}-{n}"
+            n += 1
+        sc["name"] = name
         out.append(sc)
     return out
 
