@@ -135,3 +135,25 @@ def test_lookahead_error_geometry_on_the_straight(loop_run, j_vehicle):
         res["de_y_mps"][on],
         res["vx_mps"][on] * np.sin(res["e_psi_rad"][on])
         + res["vy_mps"][on] * np.cos(res["e_psi_rad"][on]), atol=1e-9)
+
+
+def test_run_metrics_recomputed_from_the_log(loop_run, j_vehicle):
+    """The numbers that go into results.json, recomputed from the logged columns."""
+    from lpvlane.sim import run_metrics
+
+    *_, res, sf = loop_run
+    m = run_metrics(res)
+    ey = res["e_y_m"]
+    assert m["ey_rms_m"] == pytest.approx(np.sqrt(np.mean(ey**2)), rel=1e-12)
+    assert m["ey_max_m"] == pytest.approx(np.abs(ey).max(), rel=1e-12)
+    curve = np.abs(res["kappa_road_1pm"]) > 1e-3
+    assert m["ey_curve_rms_m"] == pytest.approx(np.sqrt(np.mean(ey[curve] ** 2)), rel=1e-12)
+    assert m["steer_max_rad"] == pytest.approx(np.abs(res["steer_rad"]).max(), rel=1e-12)
+    assert m["roll_max_rad"] == pytest.approx(np.abs(res["roll_rad"]).max(), rel=1e-12)
+    assert m["epsi_rms_rad"] == pytest.approx(np.sqrt(np.mean(res["e_psi_rad"] ** 2)), rel=1e-12)
+    half_free = 0.5 * (3.5 - j_vehicle.width_m)  # interchange lane 3.5 m
+    assert res.meta["lane_free_half_width_m"] == pytest.approx(half_free)
+    assert m["left_lane"] is bool(np.abs(ey).max() > half_free)
+    assert m["speed_min_mps"] == pytest.approx(res["vx_mps"].min())
+    assert m["samples_outside_polytope"] == sf.stats.samples_outside_polytope
+    assert m["steer_saturations"] == sf.stats.steer_saturations
