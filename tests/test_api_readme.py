@@ -73,3 +73,14 @@ def test_top_level_names_resolve():
         assert getattr(lpvlane, name) is not None, name
     with pytest.raises(AttributeError):
         lpvlane.no_such_name  # noqa: B018
+
+
+def test_import_is_lazy():
+    """``import lpvlane`` loads no numerical stack (the names resolve on first use)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, lpvlane; heavy = [m for m in ('numpy', 'cvxpy', 'matplotlib') "
+            "if m in sys.modules]; assert not heavy, heavy; lpvlane.SimResult; "
+            "assert 'numpy' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
