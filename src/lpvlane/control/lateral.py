@@ -11,11 +11,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numba
 import numpy as np
 
 from lpvlane.errors import ParameterError
+
+
+@runtime_checkable
+class Scheduler(Protocol):
+    """What :class:`ScheduledStateFeedback` needs from a scheduler (e.g.
+    :class:`lpvlane.synthesis.OnlineController`, :class:`FixedGainScheduler`)."""
+
+    gains: np.ndarray
+
+    def xi(self, theta: np.ndarray) -> np.ndarray:
+        """Convex coordinates (P,) of the scheduling vector ``theta``."""
+        ...
 
 
 @numba.njit(cache=True)
@@ -46,7 +59,7 @@ class ScheduledStateFeedback:
 
     Parameters
     ----------
-    scheduler : object
+    scheduler : Scheduler
         Rebuilt controller from controller.json (:class:`lpvlane.synthesis.OnlineController`):
         ``.gains`` (P, 1, 4), ``.xi(theta) -> xi (P,)`` and a running ``.outside_count`` of
         scheduling points it had to project onto the polytope.
@@ -56,7 +69,7 @@ class ScheduledStateFeedback:
         Name of the design, for logs.
     """
 
-    scheduler: object
+    scheduler: Scheduler
     steer_limit_rad: float
     design: str = ""
     stats: LateralStats = field(default_factory=LateralStats)
