@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ from lpvlane.control.stiffness import StiffnessEstimator, StiffnessSettings, nom
 from lpvlane.errors import LpvlaneError, ParameterError, SimulationError
 from lpvlane.plant import PlantSettings, SimResult, VehiclePlant
 from lpvlane.road.camera import CameraSettings, Imu, ImuSettings, LaneCamera
+from lpvlane.road.geometry import Road
 from lpvlane.validation import check_choice, check_range
 from lpvlane.vehicle.lateral import lane_keeping_lpv
 from lpvlane.vehicle.params import VehicleParams
@@ -184,12 +186,12 @@ def _lookahead_truth(road, x: float, y: float, psi: float, lookahead_m: float,
 def simulate(
     vehicle: VehicleParams,
     tyre: TyreParams,
-    road,
+    road: Road,
     lateral: ScheduledStateFeedback,
     settings: ClosedLoopSettings = ClosedLoopSettings(),
     *,
     cruise_speed_mps: float | None = None,
-    cruise_profile=None,
+    cruise_profile: Callable[[np.ndarray], np.ndarray] | None = None,
     name: str = "run",
     log_every: int = 1,
     engine: str = "auto",
