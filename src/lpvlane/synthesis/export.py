@@ -12,7 +12,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only (no import cycle)
+    from lpvlane.synthesis.design import Design
+    from lpvlane.vehicle.params import VehicleParams
 
 import numpy as np
 
@@ -54,7 +58,7 @@ def _lst(x: Any) -> Any:
     return np.asarray(x, float).tolist()
 
 
-def controller_dict(design: Any, vehicle: Any, reduction: dict | None = None) -> dict:
+def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict | None = None) -> dict:
     """The controller.json content of a :class:`~lpvlane.synthesis.design.Design`."""
     s = design.settings
     a, b, e = [], [], []
