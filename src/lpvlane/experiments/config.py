@@ -24,6 +24,7 @@ the dotted key, the value and what is allowed):
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import types
@@ -384,7 +385,7 @@ def _default_text(val: Any, exact: bool = False) -> str:
     if val is None:
         return '"none"'
     if isinstance(val, str):
-        return f'"{val}"'
+        return json.dumps(val)  # a TOML basic string (quotes and backslashes escaped)
     if isinstance(val, bool):
         return "true" if val else "false"
     return str(val)
