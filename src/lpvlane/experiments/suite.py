@@ -49,7 +49,6 @@ import copy
 import dataclasses
 import hashlib
 import itertools
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -102,11 +101,6 @@ class Scenario:
     family: str
     spec: dict
 
-    @property
-    def key(self) -> str:
-        """Content hash of the scenario table (12 hex digits)."""
-        return _hash(self.spec)[:12]
-
 
 @dataclass(frozen=True)
 class Suite:
@@ -139,10 +133,6 @@ class Suite:
                 if c not in out:
                     out.append(c)
         return out
-
-
-def _hash(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def builtin_suites() -> list[str]:

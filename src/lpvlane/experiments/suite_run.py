@@ -49,8 +49,6 @@ SCENARIO_COLUMNS = ("scenario", "family", "controller", "design", "road_kind", "
                     "design_vehicle", "tyre", "speed_mode", "speed_kph", "camera_latency_s",
                     "camera_rate_hz", "camera_noise_m", "yaw_rate_noise_radps", "design_for",
                     "synthesis", "run_key")
-#: Columns added here besides run_metrics()'s.
-EXTRA_COLUMNS = ("completed", "spun_out", "error")
 RETRIES = 3
 
 
@@ -234,7 +232,9 @@ def read_rows(out_dir: str | Path):
     if not files:
         return pd.DataFrame()
     df = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
-    return df.sort_values(["scenario", "controller"], kind="stable").reset_index(drop=True)
+    cols = [c for c in SCENARIO_COLUMNS if c in df] + [c for c in df if c not in
+                                                        SCENARIO_COLUMNS]
+    return df[cols].sort_values(["scenario", "controller"], kind="stable").reset_index(drop=True)
 
 
 def _logger(path: Path) -> logging.Logger:
