@@ -89,3 +89,42 @@ def test_schema_is_generic_and_documented():
     assert not undocumented, f"fields without a docstring entry: {undocumented}"
     assert set(DERIVED_KEYS) - {"design.vehicle"} <= {f"{t}.{k}" for t, k, *_ in rows}
     assert ExperimentSettings().synthesis_settings() == SynthesisSettings()
+
+
+def test_optional_nested_settings_are_tables_too(tmp_path):
+    """A settings class of ``X | None`` (as a helper may add) is a table, or "none"."""
+    import dataclasses as dc
+
+    from lpvlane.experiments import config as cfg
+
+    @dc.dataclass(frozen=True)
+    class Inner:
+        """Inner.
+
+        Attributes
+        ----------
+        gain_1ps : a gain [1/s].
+        """
+
+        gain_1ps: float = 1.0
+
+    @dc.dataclass(frozen=True)
+    class Outer:
+        """Outer.
+
+        Attributes
+        ----------
+        inner : optional inner settings.
+        flag : a flag.
+        """
+
+        inner: Inner | None = None
+        flag: bool = False
+
+    got = cfg._override(Outer(), {"inner": {"gain_1ps": 2}, "flag": True}, "", "f.toml")
+    assert got == Outer(Inner(2.0), True)
+    assert cfg._override(got, {"inner": "none"}, "", "f.toml").inner is None
+    with pytest.raises(ConfigError, match="inner = 3"):
+        cfg._override(Outer(), {"inner": 3}, "", "f.toml")
+    with pytest.raises(ConfigError, match="unknown key 'gain'"):
+        cfg._override(Outer(), {"inner": {"gain": 2}}, "", "f.toml")

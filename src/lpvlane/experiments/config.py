@@ -256,12 +256,20 @@ def _override(obj: Any, data: Any, path: str, file: str) -> Any:
                               f"{', '.join(known)}")
         cur = getattr(obj, key)
         tp = hints.get(key, Any)
-        if dataclasses.is_dataclass(tp) or (dataclasses.is_dataclass(cur) and not
-                                            typing.get_args(tp)):
+        # nested settings: the type itself, an optional one (``X | None``) or the value's type
+        nested = [tp] if dataclasses.is_dataclass(tp) else \
+            [a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)]
+        if nested or (dataclasses.is_dataclass(cur) and not typing.get_args(tp)):
+            optional = type(None) in typing.get_args(tp)
+            if optional and isinstance(val, str) and val.lower() == "none":
+                changes[key] = None
+                continue
+            base = cur if dataclasses.is_dataclass(cur) else nested[0]()
             if not isinstance(val, dict):
                 raise ConfigError(f"{file}: {dotted} = {val!r} is invalid; allowed: a table "
-                                  f"[{dotted}] of {type(cur).__name__} keys")
-            changes[key] = _override(cur, val, dotted, file)
+                                  f"[{dotted}] of {type(base).__name__} keys"
+                                  + (' or "none"' if optional else ""))
+            changes[key] = _override(base, val, dotted, file)
             continue
         ok, conv = _convert(tp, val)
         if not ok:
