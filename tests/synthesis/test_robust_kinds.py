@@ -77,3 +77,27 @@ def test_lqr_scheduled_interpolates_in_speed(setup):
         bad = dict(data, delay_margin=dict(data["delay_margin"],
                                            X=(-np.array(data["delay_margin"]["X"])).tolist()))
         assert not verify_controller_json(bad).certified
+
+
+def test_certified_l2_gain_bounds_frozen_norms(setup):
+    """certified gamma >= H-inf norm of frozen loops at the vertices and at data points."""
+    from lpvlane.synthesis.hinf import certified_l2_gain, frozen_hinf_norms
+
+    veh, lpv, theta, red = setup
+    d = design("lti-robust", red, lpv, FAST, theta)
+    lg = d.extra["l2_gain"]
+    assert lg is not None and lg["recheck_max_eig"] < 0
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    fv = frozen_hinf_norms(A, B, E, d.gains, veh.lookahead_m)
+    sample = theta[::20]
+    Ad, Bd, Ed = vertex_models(lpv, sample)
+    kd = np.repeat(d.gains[:1], len(sample), axis=0)
+    fd = frozen_hinf_norms(Ad, Bd, Ed, kd, veh.lookahead_m)
+    assert np.all(np.isfinite(fv)) and lg["gamma"] >= max(fv.max(), fd.max())
+    # the same LMIs with a destabilising gain are not certifiable
+    assert certified_l2_gain(A, B, E, -d.gains, alpha=d.alpha,
+                             lookahead_m=veh.lookahead_m) is None
+    data = controller_dict(d, veh, red)
+    assert verify_controller_json(data).certified
+    bad = dict(data, l2_gain=dict(data["l2_gain"], gamma=0.5 * fv.max()))
+    assert not verify_controller_json(bad).certified

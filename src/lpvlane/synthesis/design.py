@@ -412,7 +412,23 @@ def design(kind: str, reduction: dict, lpv: AffineLPV, settings: SynthesisSettin
         d = _design_paper(kind, reduction, lpv, s, theta_data, kappa_max, with_alpha_max)
     if with_delay_margin or (with_delay_margin is None and kind in ROBUST_KINDS):
         attach_delay_margin(d, lpv)
+        attach_l2_gain(d, lpv)
     return d
+
+
+def attach_l2_gain(d: Design, lpv: AffineLPV) -> dict | None:
+    """Certified L2 gain road -> weighted output of the design's fixed gains over its vertex
+    set (:func:`lpvlane.synthesis.hinf.certified_l2_gain`, at the design's alpha), stored in
+    ``d.extra["l2_gain"]`` (None when not certifiable)."""
+    from lpvlane.synthesis.hinf import certified_l2_gain
+
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    r = certified_l2_gain(A, B, E, d.gains, alpha=d.alpha,
+                          lookahead_m=float(lpv.meta.get("lookahead_m", 10.0)),
+                          state_scale=d.settings.state_scale, solvers=d.settings.solvers)
+    out = None if r is None else r.as_dict()
+    d.extra["l2_gain"] = out
+    return out
 
 
 def _design_robust_kind(kind, reduction, lpv, s, theta_data, kappa_max, with_alpha_max
