@@ -22,7 +22,15 @@ def _truth(t):
     r = a * math.sin(w * t)
     e_psi = a / w * (1.0 - math.cos(w * t))
     e_y = VX * a / w * (t - math.sin(w * t) / w)
-    return e_y, VX * e_psi, e_psi, e_y + L * e_psi, r, VX * r  # e_y, de_y, e_psi, e_yL, r, a_y
+    # e_y, de_y, e_psi, e_yL, r, a_y
+    return e_y, VX * math.sin(e_psi), e_psi, e_y + L * math.sin(e_psi), r, VX * r
+
+
+def _frame(tc):
+    """Camera frame captured at ``tc``: the straight lane centre in the body frame."""
+    e_y, _, e_psi, e_yl, _, _ = _truth(tc)
+    coef = (-e_y / math.cos(e_psi), -math.tan(e_psi), 0.0, 0.0)
+    return LaneMeasurement(tc, e_y, e_psi, e_yl, e_psi, 0.0, coef, True)
 
 
 def _run(assumed_s, use_ay=True, n=600):
@@ -34,9 +42,7 @@ def _run(assumed_s, use_ay=True, n=600):
         kc = math.floor((t - TRUE_LATENCY) / PERIOD + 1e-9)
         frame = None
         if kc >= 0:
-            tc = kc * PERIOD
-            e_y, _, e_psi, e_yl, _, _ = _truth(tc)
-            frame = LaneMeasurement(tc, e_y, e_psi, e_yl, e_psi, 0.0, (0.0,) * 4, True)
+            frame = _frame(kc * PERIOD)
         e_y, de_y, e_psi, e_yl, r, ay = _truth(t)
         x = est.update(t, DT, frame, r, VX, ay)
         if t > 1.5:

@@ -15,20 +15,26 @@ Latency compensation
 --------------------
 A frame that becomes available at control step ``k`` was captured ``tau`` earlier (the ASSUMED
 latency ``latency_s``, which may differ from the camera's true one). The estimator keeps, for the
-last ``ceil(tau / dt) + 2`` control steps, the odometry (IMU yaw rate, wheel-speed V_x) and its
-own state estimate. A new frame corrects the estimate stored ``n = round(tau / dt)`` steps back
-(the state at the capture time), then the estimate is re-propagated to the current step with the
-buffered odometry. With ``tau = 0`` this is exactly the plain alpha-beta filter. Curvature and
-``e_psiL - e_psi`` of the frame are used from the capture time on.
+last ``ceil(tau / dt) + 2`` control steps, the odometry (IMU yaw rate, wheel-speed V_x, a_y) and
+its own state estimate. With the frame's lane polynomial (``lane_estimator_fuse``): the pose
+change since the capture ``n = round(tau / dt)`` steps back is dead-reckoned from the buffered
+yaw rate, V_x and the estimated ``v_y = de_y - V_x e_psi``; the lane errors of the CURRENT pose
+(and of its look-ahead point) are read off the frame's cubic in the capture frame (foot points
+with :func:`lpvlane.road._kernel.poly_foot`), and the alpha-beta correction is applied to the
+current estimate. Without the polynomial (``lane_estimator_update``) the estimate stored at the
+capture step is corrected and re-propagated to the current step with the buffered odometry
+(curvature and ``e_psiL - e_psi`` of the frame held over the window). With ``tau = 0`` both are
+exactly the plain alpha-beta filter.
 
 Numba kernel (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
 -------------------------------------------------------------------------
-``lane_estimator_update(state, hist, params, dt_s, yaw_rate_radps, speed_mps, ay_mps2, f_valid,
-f_time_s, f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, out)`` (returns None; writes ``out`` (4,) =
-``[e_yL, de_y, e_psi, r]``); ``ay_mps2`` is the IMU lateral acceleration [m/s^2] (used when
-``params[LP_USE_AY] = 1``; NaN = not available, ``de_y`` held). ``lane_estimator_step`` (the
-same without ``ay_mps2``) is the first version's signature, kept for callers that have no a_y.
-All float64:
+``lane_estimator_fuse(state, hist, params, dt_s, yaw_rate_radps, speed_mps, ay_mps2, f_valid,
+f_time_s, f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, f_c0, f_c1, f_c2, f_c3, out)`` (returns
+None; writes ``out`` (4,) = ``[e_yL, de_y, e_psi, r]``); ``ay_mps2`` is the IMU lateral
+acceleration [m/s^2] (used when ``params[LP_USE_AY] = 1``; NaN = not available, ``de_y`` held);
+``f_c0..f_c3`` the frame's cubic ``y(x)`` in its capture body frame (NaN: not available, the
+re-propagation method is used). ``lane_estimator_update`` is the same without the coefficients
+and ``lane_estimator_step`` without ``ay_mps2`` too (earlier signatures, kept). All float64:
 
 * ``state`` (LS_SIZE,): ``[e_y, de_y, e_psi, e_yL, e_psiL - e_psi, kappa, last frame capture
   time (NaN = none), initialised (0/1), step counter k, frames fused]``
@@ -51,6 +57,7 @@ import numba
 import numpy as np
 
 from lpvlane.errors import ParameterError
+from lpvlane.road._kernel import poly_foot
 from lpvlane.validation import check_range
 
 # --- state layout --------------------------------------------------------------------------
@@ -141,6 +148,36 @@ def lane_estimator_update(state: np.ndarray, hist: np.ndarray, params: np.ndarra
                           f_valid: float, f_time_s: float, f_e_y: float, f_e_psi: float,
                           f_e_yl: float, f_e_psil: float, f_kappa: float,
                           out: np.ndarray) -> None:
+    """:func:`lane_estimator_fuse` without the frame's polynomial (re-propagation method)."""
+    lane_estimator_fuse(state, hist, params, dt_s, yaw_rate_radps, speed_mps, ay_mps2, f_valid,
+                        f_time_s, f_e_y, f_e_psi, f_e_yl, f_e_psil, f_kappa, math.nan, math.nan,
+                        math.nan, math.nan, out)
+
+
+@numba.njit(cache=True)
+def _lane_at_pose(c0: float, c1: float, c2: float, c3: float, px: float, py: float,
+                  psi: float, lookahead: float):
+    """(e_y, e_psi, e_yL, e_psiL, kappa) of a pose ``(px, py, psi)`` given in the body frame of
+    the capture, against the lane cubic of that frame (shifted so the point is the origin)."""
+    a0 = c0 + px * (c1 + px * (c2 + px * c3)) - py
+    a1 = c1 + px * (2.0 * c2 + 3.0 * c3 * px)
+    a2 = c2 + 3.0 * c3 * px
+    e_y, hd, kappa = poly_foot(a0, a1, a2, c3, 0.0)
+    qx = px + lookahead * math.cos(psi)
+    qy = py + lookahead * math.sin(psi)
+    b0 = c0 + qx * (c1 + qx * (c2 + qx * c3)) - qy
+    b1 = c1 + qx * (2.0 * c2 + 3.0 * c3 * qx)
+    b2 = c2 + 3.0 * c3 * qx
+    e_yl, hdl, _ = poly_foot(b0, b1, b2, c3, 0.0)
+    return e_y, psi + hd, e_yl, psi + hdl, kappa
+
+
+@numba.njit(cache=True)
+def lane_estimator_fuse(state: np.ndarray, hist: np.ndarray, params: np.ndarray, dt_s: float,
+                        yaw_rate_radps: float, speed_mps: float, ay_mps2: float,
+                        f_valid: float, f_time_s: float, f_e_y: float, f_e_psi: float,
+                        f_e_yl: float, f_e_psil: float, f_kappa: float, f_c0: float,
+                        f_c1: float, f_c2: float, f_c3: float, out: np.ndarray) -> None:
     """One control step of the lane-state estimator (see the module docstring for layouts)."""
     n_hist = hist.shape[0]
     lk = params[LP_LOOKAHEAD]
@@ -160,6 +197,8 @@ def lane_estimator_update(state: np.ndarray, hist: np.ndarray, params: np.ndarra
         hist[j, H_EYL] = 0.0
     last_t = state[LS_LAST_T]
     new = f_valid > 0.5 and not (f_time_s == last_t)
+    nd = 0
+    j0 = j
     if new:
         # Step of the capture time (assumed latency), limited by the stored history.
         nd = int(math.floor(params[LP_LATENCY] / dt_s + 0.5))
@@ -168,6 +207,52 @@ def lane_estimator_update(state: np.ndarray, hist: np.ndarray, params: np.ndarra
         if nd > n_hist - 1:
             nd = n_hist - 1
         j0 = (k - nd) % n_hist
+        poly = nd > 0 and not (math.isnan(f_c0) or math.isnan(f_c1) or math.isnan(f_c2)
+                               or math.isnan(f_c3))
+        if poly:
+            # Dead reckoning from the capture to now, then the lane errors of the current pose.
+            px = 0.0
+            py = 0.0
+            ph = 0.0
+            for i in range(k - nd + 1, k + 1):
+                ji = i % n_hist
+                jp = (i - 1) % n_hist
+                r_i = hist[ji, H_R]
+                vx_i = hist[ji, H_VX]
+                vy_i = hist[jp, H_DEY] - vx_i * hist[jp, H_EPSI] if init else 0.0
+                hm = ph + 0.5 * r_i * dt_s
+                px += (vx_i * math.cos(hm) - vy_i * math.sin(hm)) * dt_s
+                py += (vx_i * math.sin(hm) + vy_i * math.cos(hm)) * dt_s
+                ph += r_i * dt_s
+            m_ey, m_epsi, m_eyl, m_epsil, m_kappa = _lane_at_pose(f_c0, f_c1, f_c2, f_c3, px,
+                                                                  py, ph, lk)
+            if not init:
+                e_y = m_ey
+                e_psi = m_epsi
+                e_yl = m_eyl
+                de_y = speed_mps * m_epsi
+                state[LS_INIT] = 1.0
+            else:
+                period = f_time_s - last_t
+                if not (period > dt_s):
+                    period = dt_s
+                alpha = params[LP_ALPHA]
+                e_y = hist[j, H_EY]
+                res = m_ey - e_y
+                e_y += alpha * res
+                de_y = hist[j, H_DEY] + params[LP_BETA] / period * res
+                e_psi = hist[j, H_EPSI] + alpha * (m_epsi - hist[j, H_EPSI])
+                e_yl = hist[j, H_EYL] + alpha * (m_eyl - hist[j, H_EYL])
+            hist[j, H_EY] = e_y
+            hist[j, H_DEY] = de_y
+            hist[j, H_EPSI] = e_psi
+            hist[j, H_EYL] = e_yl
+            state[LS_DPSIL] = m_epsil - m_epsi
+            state[LS_KAPPA] = m_kappa
+            state[LS_LAST_T] = f_time_s
+            state[LS_NFRAMES] += 1.0
+            new = False
+    if new:
         if not init:
             e_y = f_e_y
             e_psi = f_e_psi
@@ -253,13 +338,15 @@ class LaneStateEstimator:
         ``[e_yL, de_y, e_psi, r]`` (a new array).
         """
         if frame is not None and frame.valid:
-            lane_estimator_update(self.state, self.hist, self.params, float(dt_s),
-                                  float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 1.0,
-                                  float(frame.time_s), float(frame.e_y), float(frame.e_psi),
-                                  float(frame.e_yL), float(frame.e_psiL), float(frame.curvature),
-                                  self._out)
+            c = frame.coefficients
+            lane_estimator_fuse(self.state, self.hist, self.params, float(dt_s),
+                                float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 1.0,
+                                float(frame.time_s), float(frame.e_y), float(frame.e_psi),
+                                float(frame.e_yL), float(frame.e_psiL), float(frame.curvature),
+                                float(c[0]), float(c[1]), float(c[2]), float(c[3]), self._out)
         else:
-            lane_estimator_update(self.state, self.hist, self.params, float(dt_s),
-                                  float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 0.0,
-                                  math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self._out)
+            nan = math.nan
+            lane_estimator_fuse(self.state, self.hist, self.params, float(dt_s),
+                                float(yaw_rate_radps), float(speed_mps), float(ay_mps2), 0.0,
+                                nan, 0.0, 0.0, 0.0, 0.0, 0.0, nan, nan, nan, nan, self._out)
         return self._out.copy()
