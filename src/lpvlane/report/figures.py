@@ -137,41 +137,50 @@ def steering_marks(a: SimResult, b: SimResult, n: int = 3, min_gap_m: float = 40
     return sorted(marks)
 
 
-def plot_steering(runs: Mapping[str, SimResult], path: str | Path, title: str) -> Figure:
-    """Steering angle of every design, a zoom where they differ and the P1-P3 marks."""
-    fig = Figure(figsize=(10, 7))
-    ax, axz = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+def plot_steering(runs: Mapping[str, SimResult], path: str | Path, title: str,
+                  half_window_m: float = 25.0) -> Figure:
+    """Steering angle of every design with the paper's P1-P3 marks, and one zoom per mark
+    (``+- half_window_m`` around it) where the designs differ."""
+    fig = Figure(figsize=(11, 7))
+    gs = fig.add_gridspec(2, 3, height_ratios=(1.2, 1.0))
+    ax = fig.add_subplot(gs[0, :])
     deg = 180.0 / np.pi
-    span = _curve_span(next(iter(runs.values())))
-    _shade_curve(ax, span)
+    _shade_curve(ax, _curve_span(next(iter(runs.values()))))
     for name, res in runs.items():
-        for a in (ax, axz):
-            _line(a, name, res["s_m"], deg * res["steer_rad"])
+        _line(ax, name, res["s_m"], deg * res["steer_rad"])
     marks: list[float] = []
     if "lti" in runs and "lpv_reduced" in runs:
         marks = steering_marks(runs["lti"], runs["lpv_reduced"])
+    ref = runs.get("lpv_reduced")
     for j, sm in enumerate(marks):
-        y = deg * float(np.interp(sm, runs["lpv_reduced"]["s_m"], runs["lpv_reduced"]["steer_rad"]))
-        for a in (ax, axz):
-            a.axvline(sm, color="0.4", lw=0.7, ls=":")
-            a.annotate(f"P{j + 1}", (sm, y), xytext=(4, 8), textcoords="offset points",
-                       fontsize=9, fontweight="bold")
-    if marks:
-        lo, hi = min(marks) - 40.0, max(marks) + 40.0
+        y = deg * float(np.interp(sm, ref["s_m"], ref["steer_rad"]))
+        ax.axvline(sm, color="0.4", lw=0.7, ls=":")
+        ax.annotate(f"P{j + 1}", (sm, y), xytext=(4, 8), textcoords="offset points",
+                    fontsize=9, fontweight="bold")
+        axz = fig.add_subplot(gs[1, j])
+        lo, hi = sm - half_window_m, sm + half_window_m
+        vals = []
+        for name, res in runs.items():
+            keep = (res["s_m"] >= lo) & (res["s_m"] <= hi)
+            _line(axz, name, res["s_m"][keep], deg * res["steer_rad"][keep])
+            vals.append(deg * res["steer_rad"][keep])
+        v = np.concatenate(vals) if vals else np.zeros(1)
+        pad = 0.1 * max(float(np.ptp(v)) if v.size else 0.0, 1e-3)
+        if v.size:
+            axz.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
         axz.set_xlim(lo, hi)
-        vals = np.concatenate([deg * r["steer_rad"][(r["s_m"] >= lo) & (r["s_m"] <= hi)]
-                               for r in runs.values()])
-        if vals.size:
-            pad = 0.08 * max(float(np.ptp(vals)), 1e-3)
-            axz.set_ylim(float(vals.min()) - pad, float(vals.max()) + pad)
-        axz.set_title("zoom on P1-P3: the largest steering differences LPV reduced vs LTI "
-                      "(found from the data)", fontsize=9)
-    ax.set_title(title, fontsize=10)
+        axz.axvline(sm, color="0.4", lw=0.7, ls=":")
+        axz.set_title(f"zoom on P{j + 1} (s = {sm:.0f} m)", fontsize=9)
+        axz.set_xlabel("arc length s [m]")
+        axz.grid(alpha=0.3)
+        if j == 0:
+            axz.set_ylabel("steering angle [deg]")
+    ax.set_title(title + (": P1-P3 = the three largest steering differences LPV reduced vs "
+                          "LTI, found from the data" if marks else ""), fontsize=10)
     ax.legend(loc="best", fontsize=8)
-    for a in (ax, axz):
-        a.set_ylabel("steering angle [deg]")
-        a.grid(alpha=0.3)
-    axz.set_xlabel("arc length s [m]")
+    ax.set_ylabel("steering angle [deg]")
+    ax.set_xlabel("arc length s [m]")
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     atomic_save_figure(fig, path, dpi=DPI)
     return fig
