@@ -211,15 +211,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"results: {Path(args.out) / 'results.json'}; report: {page}")
     if args.quick:
         print("note: --quick run (2 short highway roads): not the paper's experiment")
-    if "ey_rms_reduction_pct" in comp:
-        print(f"LPV-reduced vs LTI: RMS e_y reduction {comp['ey_rms_reduction_pct']:.1f} %, "
-              f"max |e_y| reduction {comp['ey_max_reduction_pct']:.1f} % (paper: about 30 %)")
     from lpvlane.experiments.plot import polytope_warning
 
-    for name, m in results.get("runs", {}).items():
-        warn = polytope_warning(name, m)
-        if warn:
-            print(f"warning: {warn}", file=sys.stderr)
+    warnings = {name: polytope_warning(name, m) for name, m in results.get("runs", {}).items()}
+    outside = [name for name, w in warnings.items() if w]
+    if "ey_rms_reduction_pct" in comp:
+        print(f"LPV-reduced vs LTI: RMS e_y reduction {comp['ey_rms_reduction_pct']:.1f} %, "
+              f"max |e_y| reduction {comp['ey_max_reduction_pct']:.1f} % (paper: about 30 %)"
+              + (f"; NOT covered by the certificates: the scheduling left the polytope in "
+                 f"{', '.join(outside)}" if outside else ""))
+    for w in warnings.values():
+        if w:
+            print(f"warning: {w}", file=sys.stderr)
     return 0
 
 
