@@ -213,14 +213,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print("note: --quick run (2 short highway roads): not the paper's experiment")
     from lpvlane.experiments.plot import polytope_warning
 
-    warnings = {name: polytope_warning(name, m) for name, m in results.get("runs", {}).items()}
-    outside = [name for name, w in warnings.items() if w]
+    warns = {name: polytope_warning(name, m) for name, m in results.get("runs", {}).items()}
+    outside = [name for name, w in warns.items() if w]
     if "ey_rms_reduction_pct" in comp:
         print(f"LPV-reduced vs LTI: RMS e_y reduction {comp['ey_rms_reduction_pct']:.1f} %, "
               f"max |e_y| reduction {comp['ey_max_reduction_pct']:.1f} % (paper: about 30 %)"
               + (f"; NOT covered by the certificates: the scheduling left the polytope in "
                  f"{', '.join(outside)}" if outside else ""))
-    for w in warnings.values():
+    for w in warns.values():
         if w:
             print(f"warning: {w}", file=sys.stderr)
     return 0
