@@ -97,10 +97,15 @@ class SynthesisSettings:
         Default 0.9.
     robust_cost_state_weights, robust_cost_input_weight : 4 floats, float
         LQ weights of the robust designs (``lti-robust``, ``lpv-reduced-robust``,
-        ``lpv-full-robust``; :meth:`robust`). Default ``(0.002, 0.0002, 0.02, 0.0002)`` and 1:
-        the ratios of the LQR that survived 100-150 ms camera latency in
-        ``shared/notes/latency-probe.md`` (Q = diag(1, 0.1, 10, 0.1), R = 500), i.e. lower
-        offset gains and relatively more heading/yaw feedback than the paper's defaults.
+        ``lpv-full-robust``; :meth:`robust`). Default ``(0.25, 0.0025, 0.25, 0.0625)`` and 1:
+        ten times the paper-mode e_yL weight (x_max(e_yL) = 0.1 m instead of 0.316 m). Measured
+        on the default data at 100 ms camera latency (interchange / R = 600 m at 100 km/h /
+        R = 120 m at 70 km/h, RMS e_y): paper weights 14.8 / 1.9 / 7.2 mm, these 10.8 / 0.7 /
+        3.8 mm, with e_yL weight 0.25 and yaw weight 0.25 10.6 / 0.3 / 3.2 mm; the certified
+        per-vertex delay margins of the (conservative, all states delayed) model fall from
+        90-250 ms to 60-180 ms and 40-90 ms. The latency probe's ratios
+        (Q = diag(1, 0.1, 10, 0.1), R = 500, i.e. (0.002, 0.0002, 0.02, 0.0002)) gave margins
+        of 80-200 ms but 30-60 % more RMS e_y than the paper's LTI.
     lqr_state_weights, lqr_input_weight : 4 floats, float
         Q and R of the ``lqr-scheduled`` baseline. Default ``(1, 0.1, 10, 0.1)`` and 500
         (the latency probe's LQR).
@@ -138,7 +143,7 @@ class SynthesisSettings:
     gamma_search_max: float = 50.0
     bisection_rel_tol: float = 0.05
     gamma_backoff: float = 0.9
-    robust_cost_state_weights: tuple[float, float, float, float] = (0.002, 0.0002, 0.02, 0.0002)
+    robust_cost_state_weights: tuple[float, float, float, float] = (0.25, 0.0025, 0.25, 0.0625)
     robust_cost_input_weight: float = 1.0
     lqr_state_weights: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 0.1)
     lqr_input_weight: float = 500.0
