@@ -59,6 +59,9 @@ def test_hinf_objective_bounds_the_python_control_norm(j_tight, j_lpv):
         d = design("lti", rd, j_lpv, SynthesisSettings(objective="hinf"), with_alpha_max=False)
     a, b, e = j_lpv.evaluate(d.vertices_theta[0])
     acl = a + b @ d.gains[0]
+    # the LTI model is the paper's: 50 km/h, the data's mean axle stiffness (no data given here)
+    v, cf, cr = 50 / 3.6, rd["theta_mean"][1], rd["theta_mean"][3]
+    np.testing.assert_allclose(d.vertices_theta[0], [v, cf, cf / v, cr, cr / v], rtol=1e-12)
     c = np.array([[1.0, 0.0, 0.0, 0.0]])
     # python-control 0.10.2's scipy path needs as many outputs as inputs (it sizes the
     # Hamiltonian's identity by the outputs): pad with a zero output, which leaves the norm as is
@@ -113,3 +116,13 @@ def test_invariant_beta_from_b_phi_on_a_fine_grid(j_tight, j_lpv, j_vehicle, j_t
     assert tuple(dv.speed_range_mps) == (j_theta[:, 0].min(), j_theta[:, 0].max())
     inv_d = invariant_ellipsoid(d.P, d.gains, d.alpha, dv.kappa_max_1pm, dv.speed_range_mps, lk)
     assert dv.beta == pytest.approx(inv_d.beta, rel=1e-12)
+
+
+def test_lti_point_is_50_kmh_at_the_mean_stiffness(j_tight, j_theta):
+    from lpvlane.synthesis import lti_point
+
+    red, rd, *_ = j_tight
+    v = 50 / 3.6
+    cf, cr = j_theta[:, 1].mean(), j_theta[:, 3].mean()
+    np.testing.assert_allclose(lti_point(rd, j_theta), [v, cf, cf / v, cr, cr / v], rtol=1e-12)
+    np.testing.assert_allclose(rd["theta_mean"], j_theta.mean(axis=0), rtol=1e-12)
