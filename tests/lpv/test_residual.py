@@ -67,7 +67,8 @@ def test_product_certificate_implies_decrease_at_samples():
     rng = np.random.default_rng(3)
     u = np.linalg.qr(rng.standard_normal((3, 3)))[0]
     eta = NORM.apply(THETA) @ u[:, :1]
-    ps = product_set(NORM, u, 1, np.array([[eta.min() - 0.1], [eta.max() + 0.1]]), THETA)
+    ps = product_set(NORM, u, 1, np.array([[eta.min() - 0.1], [eta.max() + 0.1]]), THETA,
+                     margin_rel=0.05)
     a0 = np.array([[-1.0, 0.3], [0.0, -2.0]])
     ai = rng.standard_normal((3, 2, 2)) * 0.05
 

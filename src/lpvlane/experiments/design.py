@@ -129,15 +129,22 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
         theta = read_theta_npz(data_path, n_theta=int(red["l"]))[0]
     veh, plant = design_vehicle(red, vehicle, ctx)
     lpv = lane_keeping_lpv(veh)
-    d = _design(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max)
+    # Residual-aware certificate, certified coverage and the bounded invariant set (#11);
+    # the disturbance set uses the roll-limited a_y of the default speed control.
+    from lpvlane.control.speed import SpeedPlanSettings
+    from lpvlane.synthesis.residual import design_certified, roll_limited_ay
+
+    d = design_certified(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max,
+                         roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad))
     if out is not None:
-        write_controller_json(design_record(d, veh, red, plant), out)
+        write_controller_json(design_record(d, veh, red, plant, theta), out)
     return d
 
 
-def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict) -> dict:
+def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict,
+                  theta: Any = None) -> dict:
     """controller.json content: :func:`controller_dict` plus the plant parameter record."""
-    data = controller_dict(d, veh, red)
+    data = controller_dict(d, veh, red, theta_data=theta)
     data["plant"] = plant
     return data
 

@@ -26,10 +26,81 @@ from lpvlane.lpv.polytope import (POLYTOPE_TYPES, Box, CandidateReport, Simplex,
                                   TightSimplexSettings, box_polytope, corner_simplex,
                                   corner_simplex_candidates, count_corner_simplices,
                                   hull_volume, tight_simplex)
+from lpvlane.errors import ParameterError
 from lpvlane.validation import check_choice
 from lpvlane.vehicle.lateral import AffineLPV
 
 SCHEMA = "lpvlane.reduction/1"
+
+#: Fewest samples a reduction accepts (a polytope in m <= 5 dimensions from fewer samples is
+#: not a description of a trajectory).
+MIN_SAMPLES: int = 50
+#: Relative spread below which a variable counts as constant: (max - min) / max|theta|.
+MIN_REL_SPREAD: float = 1e-6
+#: Relative singular-value threshold of the rank test on the normalised, centred data.
+RANK_RTOL: float = 1e-6
+#: Physical ranges of the lane-keeping scheduling variables (l = 5, SI units).
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
+    "V_x": (0.5, 100.0), "2C_f": (1e3, 1e7), "2C_r": (1e3, 1e7)}
+#: Relative tolerance of theta_3 = theta_2 / theta_1 and theta_5 = theta_4 / theta_1.
+RATIO_RTOL: float = 1e-6
+
+
+def check_theta_data(theta: np.ndarray, m: int | None = None, physical: bool = True,
+                     context: str = "theta") -> np.ndarray:
+    """Reject data that cannot define a polytope, naming what is wrong (ParameterError).
+
+    * at least :data:`MIN_SAMPLES` finite samples (rows);
+    * ``physical`` (lane-keeping data): ``l = 5`` in the order
+      ``[V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]``, every entry inside :data:`PHYSICAL_RANGES`
+      (V_x > 0, positive axle stiffness), ``theta_3 = theta_2/theta_1`` and
+      ``theta_5 = theta_4/theta_1`` to :data:`RATIO_RTOL`;
+    * the normalised, centred data have rank >= m (else the m-dimensional polytope is flat:
+      its volume and its convex coordinates are meaningless), and at least one variable is
+      not constant.
+    """
+    x = as_data_matrix(theta, context, min_rows=1)
+    n, l = x.shape
+    if n < MIN_SAMPLES:
+        raise ParameterError(f"{context} samples", n, f">= {MIN_SAMPLES} rows", context)
+    if physical:
+        if l != len(THETA_NAMES):
+            raise ParameterError(f"{context} columns l", l,
+                                 f"{len(THETA_NAMES)} ({', '.join(THETA_NAMES)})", context)
+        for j, name in ((0, "V_x"), (1, "2C_f"), (3, "2C_r")):
+            lo, hi = PHYSICAL_RANGES[name]
+            bad = (x[:, j] < lo) | (x[:, j] > hi)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ParameterError(f"{context}[:, {j}] ({name})",
+                                     f"{x[i, j]:.6g} in row {i} ({int(bad.sum())} rows)",
+                                     f"[{lo:g}, {hi:g}]", context)
+        for j, num, name in ((2, 1, "2C_f/V_x"), (4, 3, "2C_r/V_x")):
+            ratio = x[:, num] / x[:, 0]
+            err = np.abs(x[:, j] - ratio) / np.abs(ratio)
+            if err.max() > RATIO_RTOL:
+                i = int(np.argmax(err))
+                raise ParameterError(f"{context}[:, {j}] ({name})",
+                                     f"{x[i, j]:.6g} in row {i}, but theta_{num + 1}/theta_1 "
+                                     f"= {ratio[i]:.6g}", f"theta_{num + 1}/theta_1 to "
+                                     f"{RATIO_RTOL:g} (relative)", context)
+    spread = np.ptp(x, axis=0) / np.maximum(np.abs(x).max(axis=0), 1e-300)
+    if np.all(spread < MIN_REL_SPREAD):
+        raise ParameterError(f"{context} spread", float(spread.max()),
+                             f"some variable with (max - min)/max|theta| >= {MIN_REL_SPREAD:g}"
+                             " (all-constant data define no polytope)", context)
+    if m is not None:
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        width = np.where(spread >= MIN_REL_SPREAD, hi - lo, np.inf)
+        xn = (x - 0.5 * (lo + hi)) / (0.5 * width)
+        sv = np.linalg.svd(xn - xn.mean(axis=0), compute_uv=False)
+        rank = int(np.sum(sv > RANK_RTOL * max(float(sv[0]), 1e-300) * 1.0)) if sv.size else 0
+        if rank < m:
+            raise ParameterError(f"{context} rank (normalised, centred)", rank,
+                                 f">= m = {m}: the data span fewer than m directions, the "
+                                 f"{m}-dimensional polytope would be flat; use m <= {rank}",
+                                 context)
+    return x
 
 
 @dataclass
@@ -141,14 +212,25 @@ def build_reduction(theta: np.ndarray, m: int = 3, v_threshold: float | None = N
     theta_names : defaults to THETA_NAMES when l = 5, else theta_1..theta_l.
     data_file : recorded in the summary.
     full_candidates : count the unreduced corner simplices (C(2^l, l+1); ~2 s for l = 5).
+
+    Raises
+    ------
+    ParameterError
+        Data that cannot define a polytope (:func:`check_theta_data`: too few samples, rank
+        below m, all constant; for lane-keeping data, l = 5, also non-physical entries or
+        theta_3 != theta_2/theta_1), naming the entry and what is allowed.
     """
     check_choice("polytope", polytope, POLYTOPE_TYPES)
     x = as_data_matrix(theta, min_rows=2)
     l = x.shape[1]
+    physical = l == len(THETA_NAMES) and (theta_names is None or
+                                          tuple(theta_names) == tuple(THETA_NAMES))
+    check_theta_data(x, None, physical, data_file or "theta")
     if theta_names is None:
         theta_names = THETA_NAMES if l == len(THETA_NAMES) else tuple(
             f"theta_{i + 1}" for i in range(l))
     pca = pca_reduce(x, m, v_threshold, normalization, theta_names)
+    check_theta_data(x, pca.m, False, data_file or "theta")
     h = pca.eta_of_theta(x)
     box = box_polytope(h)
     report = corner_simplex_candidates(h, box)

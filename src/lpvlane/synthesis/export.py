@@ -1,11 +1,16 @@
 """controller.json: writer (atomic), loader (online controller) and numpy-only re-verification.
 
-The schema ``lpvlane.controller/1`` is documented in ``docs/synthesis.md``. The file holds
-everything needed to run and to re-verify the controller without lpvlane's internals: the
-vehicle numbers, conventions, theta normalisation, U_s, the polytope (in eta and theta), the
-vertex models, the gains, P, tau, alpha, gamma, the state scaling D of the perturbation norm and
-the certificate numbers. :func:`verify_controller_json` rebuilds the vertex models from the
-vehicle numbers (formulas below), compares them with the stored ones and re-checks the LMIs.
+The schema ``lpvlane.controller/2`` (``/1`` files are read too) is documented in
+``docs/synthesis.md``. The file holds everything needed to run and to re-verify the controller
+without lpvlane's internals: the vehicle numbers, conventions, theta normalisation, U_s, the
+polytope (in eta and theta), the vertex models, the gains, P, tau, alpha, gamma, the state
+scaling D of the perturbation norm, the certificate numbers and (/2) the certified residual
+product set, the certified coverage, the witness samples and the bounded invariant ellipsoid.
+
+:func:`verify_controller_json` trusts none of the file's own verdicts or tolerances: it rebuilds
+every model from the five vehicle numbers (:func:`model_from_numbers`, formulas below) and runs
+the registered numpy re-checks (:data:`RECHECKS`; other certificate kinds add theirs with
+:func:`register_recheck`).
 """
 
 from __future__ import annotations
@@ -23,11 +28,11 @@ import numpy as np
 from lpvlane.conventions import CONVENTIONS_TEXT, STATE_ORDER, THETA_NAMES
 from lpvlane.atomic import atomic_write_text
 from lpvlane.errors import CertificateError, ConfigError
+from lpvlane.synthesis.delay import verify_delay_margin as _delay_check
+from lpvlane.synthesis.hinf import verify_l2_gain as _l2_check
 from lpvlane.synthesis.certificate import CertificateReport, certify
 from lpvlane.lpv.membership import Membership
 from lpvlane.lpv.polytope import polytope_from_vertices
-
-SCHEMA = "lpvlane.controller/1"
 
 
 def model_from_numbers(vehicle: dict, theta: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -58,13 +63,49 @@ def _lst(x: Any) -> Any:
     return np.asarray(x, float).tolist()
 
 
-def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict | None = None) -> dict:
-    """The controller.json content of a :class:`~lpvlane.synthesis.design.Design`."""
+SCHEMA = "lpvlane.controller/2"
+#: Schemas :func:`read_controller_json` accepts (/1 files have no residual, coverage or
+#: bounded-invariant entries; they are re-verified with the same physics checks).
+SCHEMAS_READ: tuple[str, ...] = ("lpvlane.controller/1", "lpvlane.controller/2")
+
+#: The library's own tolerances of the re-verification (never taken from the file).
+VERIFY_MARGIN: float = 1e-10          # max eig Phi <= -VERIFY_MARGIN (P scaled to norm 1)
+VERIFY_MIN_EIG_P: float = 1e-10       # lambda_min(P) / lambda_max(P)
+VERIFY_MODEL_RTOL: float = 1e-9       # stored vertex models against the physics
+VERIFY_VERTEX_RTOL: float = 1e-9      # vertices_theta against N^-1(U_s eta_v) (times scale)
+#: Physical ranges of the five vehicle numbers of the lateral model (SI units).
+VEHICLE_RANGES: dict[str, tuple[float, float]] = {
+    "mass_kg": (50.0, 1e5), "yaw_inertia_kgm2": (10.0, 1e7), "lf_m": (0.05, 20.0),
+    "lr_m": (0.05, 20.0), "lookahead_m": (0.0, 200.0)}
+
+
+def _vehicle_numbers(vehicle: Any) -> dict:
+    return {"name": getattr(vehicle, "name", ""), "mass_kg": vehicle.mass_kg,
+            "yaw_inertia_kgm2": vehicle.yaw_inertia_kgm2, "lf_m": vehicle.lf_m,
+            "lr_m": vehicle.lr_m, "lookahead_m": vehicle.lookahead_m}
+
+
+def _witnesses(theta: np.ndarray, ps: Any) -> list:
+    """The data rows at the extremes of every eta and zeta coordinate (coverage evidence)."""
+    eta, zeta = ps.split(theta)
+    cols = np.hstack([eta, zeta])
+    idx = sorted(set(np.argmin(cols, axis=0).tolist()) | set(np.argmax(cols, axis=0).tolist()))
+    return theta[idx].tolist()
+
+
+def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict | None = None,
+                    theta_data: np.ndarray | None = None) -> dict:
+    """The controller.json content (schema ``lpvlane.controller/2``) of a Design.
+
+    Entries from :func:`lpvlane.synthesis.residual.attach_certificates` (``design.extra``)
+    become ``residual`` (the certified product set), ``certificate.coverage_collected``,
+    ``certificate.residual``, ``certificate.constraints``, ``invariant`` (the bounded-disturbance
+    ellipsoid when computed; the decay-based one then moves to ``invariant_decay``) and
+    ``data.witnesses`` (the data rows at the extremes of eta and zeta, given ``theta_data``).
+    """
     s = design.settings
     a, b, e = [], [], []
-    veh = {"name": getattr(vehicle, "name", ""), "mass_kg": vehicle.mass_kg,
-           "yaw_inertia_kgm2": vehicle.yaw_inertia_kgm2, "lf_m": vehicle.lf_m,
-           "lr_m": vehicle.lr_m, "lookahead_m": vehicle.lookahead_m}
+    veh = _vehicle_numbers(vehicle)
     for vt in design.vertices_theta:
         ai, bi, ei = model_from_numbers(veh, vt)
         a.append(ai.tolist())
@@ -72,14 +113,42 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         e.append(ei.tolist())
     lti = design.kind == "lti"
     norm = (reduction or {}).get("normalization") or {}
-    if design.kind == "lpv-full":
+    norm = (getattr(design, "extra", {}) or {}).get("normalization", norm)  # lqr-scheduled
+    if design.kind in ("lpv-full", "lpv-full-robust"):
         us = np.eye(len(THETA_NAMES)).tolist()
-    elif design.kind == "lpv-reduced":
+    elif (getattr(design, "extra", {}) or {}).get("U_s") is not None:
+        us = design.extra["U_s"]  # lti-robust, lqr-scheduled (synthesis.baselines)
+    elif not lti:
         us = (reduction or {}).get("U_s")
     else:
         us = None
     rep: CertificateReport = design.certificate
-    return {
+    extra = getattr(design, "extra", {}) or {}
+    cert = {"max_eig_phi": rep.max_eig_phi, "min_eig_P": rep.min_eig_P,
+            "gamma_required": design.gamma_required,
+            "gamma_holds": design.gamma_holds, "certified": rep.certified,
+            "margin": s.certificate_margin,
+            "closed_loop_max_real": rep.closed_loop_max_real,
+            "paper_gamma_check": "gamma_required <= gamma (the paper's norm-bounded PCA-error "
+                                 "assumption), reported as the paper's; not the default "
+                                 "robustness statement when 'residual' is present"}
+    if "constraints" in extra:
+        cert["constraints"] = extra["constraints"]
+    if "coverage_collected" in extra:
+        cert["coverage_collected"] = extra["coverage_collected"]
+    ps = extra.get("product_set")
+    rres = extra.get("residual_report")
+    if ps is not None and rres is not None:
+        cert["residual"] = {"max_eig_phi": rres.max_eig_phi, "certified": rres.certified,
+                            "worst_pair": list(rres.worst_pair),
+                            "n_product_vertices": ps.n_vertices, "lmi_count": ps.lmi_count,
+                            "margin_rel": ps.residual.margin_rel}
+    inv = design.invariant.as_dict() if design.invariant is not None else None
+    binv = extra.get("bounded_invariant")
+    data_entry = {"n_samples": design.n_samples, "outside_count": design.outside_count}
+    if theta_data is not None and ps is not None:
+        data_entry["witnesses"] = _witnesses(np.atleast_2d(theta_data), ps)
+    out = {
         "schema": SCHEMA,
         "design": design.kind,
         "vehicle": veh,
@@ -104,18 +173,23 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         "gamma_norm": "||D^-1 g|| <= gamma ||D^-1 x||, D = diag(state_scale)",
         "objective": design.objective,
         "alpha_max": design.alpha_max,
-        "certificate": {"max_eig_phi": rep.max_eig_phi, "min_eig_P": rep.min_eig_P,
-                        "gamma_required": design.gamma_required,
-                        "gamma_holds": design.gamma_holds, "certified": rep.certified,
-                        "margin": s.certificate_margin,
-                        "closed_loop_max_real": rep.closed_loop_max_real},
-        "invariant": None if design.invariant is None else design.invariant.as_dict(),
-        "data": {"n_samples": design.n_samples, "outside_count": design.outside_count},
+        "certificate": cert,
+        "invariant": binv.as_dict() if binv is not None else inv,
+        "data": data_entry,
         "timings": {"compile_s": design.compile_s, "solve_s": design.solve_s,
                     "lmi_count": design.lmi_count, "n_vertices": design.n_vertices,
                     "solver": design.solver, "status": design.status},
         "settings": s.to_dict(),
     }
+    if binv is not None:
+        out["invariant_decay"] = inv
+    if ps is not None:
+        out["residual"] = ps.to_dict()
+    if extra.get("delay_margin") is not None:  # issue #10 (synthesis.delay)
+        out["delay_margin"] = extra["delay_margin"]
+    if extra.get("l2_gain") is not None:  # issue #10 (synthesis.hinf)
+        out["l2_gain"] = extra["l2_gain"]
+    return out
 
 
 def write_controller_json(data: dict, path: str | Path) -> Path:
@@ -124,7 +198,7 @@ def write_controller_json(data: dict, path: str | Path) -> Path:
 
 
 def read_controller_json(path_or_dict: str | Path | dict) -> dict:
-    """Read and check the schema tag and the required keys."""
+    """Read and check the schema tag (/1 or /2) and the structure (keys, types, shapes)."""
     from lpvlane.synthesis.controller_schema import check_controller_dict
     from lpvlane.validation import read_json
 
@@ -132,39 +206,317 @@ def read_controller_json(path_or_dict: str | Path | dict) -> dict:
         data, ctx = path_or_dict, "controller"
     else:
         data, ctx = read_json(path_or_dict, "controller", allow_nan=True), str(path_or_dict)
-    if data.get("schema") != SCHEMA:
-        raise ConfigError(f"{ctx}: schema = {data.get('schema')!r:.60}; allowed: {SCHEMA!r} "
-                          "(a file written by `lpvlane design`)")
+    if data.get("schema") not in SCHEMAS_READ:
+        raise ConfigError(f"{ctx}: schema = {data.get('schema')!r:.60}; allowed: one of "
+                          f"{list(SCHEMAS_READ)} (a file written by `lpvlane design`)")
     # keys, types, shapes, finite numbers (one line naming the key)
     return check_controller_dict(data, ctx)
 
 
-def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,
-                           model_rtol: float = 1e-9) -> CertificateReport:
-    """Re-verify a controller from the file alone (numpy only).
+# ----------------------------------------------------------------------------- re-verification
+class VerifyContext:
+    """What the re-checks share: the file, its physics-rebuilt vertex models and the report.
 
-    Checks: the stored vertex models equal the model rebuilt from the vehicle numbers and
-    ``vertices_theta``; ``Phi_pp < 0``, ``Phi_pq + Phi_qp < 0`` with the stored P, K, tau,
-    alpha, gamma; ``P > 0``. The returned report has ``certified`` False (and ``reasons``) on
-    any failure; it never raises for a failed check.
+    Attributes
+    ----------
+    data : dict
+        The controller.json mapping (structurally checked).
+    vehicle : dict
+        The five vehicle numbers (range-checked).
+    A, B, E : arrays (N, 4, 4), (N, 4, 1), (N, 4, 2)
+        Vertex models rebuilt from the vehicle numbers and ``vertices_theta``.
+    gains, P : (N, 1, 4), (4, 4)
+    state_scale : (4,) D
+    product_set : ProductSet or None
+        The certified residual product set, once :func:`_check_residual` has rebuilt it.
+    """
+
+    def __init__(self, data: dict) -> None:
+        self.data = data
+        self.vehicle = data["vehicle"]
+        self.gains = np.array(data["gains"], float).reshape(len(data["gains"]), 1, -1)
+        self.P = np.array(data["P"], float)
+        ss = data.get("state_scale")
+        self.state_scale = np.ones(4) if ss is None else np.asarray(ss, float)
+        self.vertices_theta = np.asarray(data["polytope"]["vertices_theta"], float)
+        self.A = self.B = self.E = None
+        self.product_set = None
+
+    def models(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, B_phi) from the vehicle numbers at every row of theta (N, 5)."""
+        mats = [model_from_numbers(self.vehicle, t) for t in np.atleast_2d(theta)]
+        return tuple(np.array([m[i] for m in mats]) for i in range(3))  # type: ignore
+
+
+#: Registered re-checks, run in order: ``(name, fn(ctx, rep) -> list of reasons)``. A check
+#: runs only when its key is in the file (None: always). Other certificate kinds add theirs
+#: with :func:`register_recheck`.
+RECHECKS: list[tuple[str, str | None, Any]] = []
+
+
+def register_recheck(name: str, key: str | None, fn: Any) -> None:
+    """Add a numpy re-check ``fn(ctx: VerifyContext, rep: CertificateReport) -> list[str]``
+    (reasons it fails; empty when it holds) for files that have the top-level ``key`` (None:
+    every file). Re-registering a name replaces it."""
+    RECHECKS[:] = [r for r in RECHECKS if r[0] != name]
+    RECHECKS.append((name, key, fn))
+
+
+def _check_vehicle(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    out = []
+    for key, (lo, hi) in VEHICLE_RANGES.items():
+        v = ctx.vehicle.get(key)
+        if not isinstance(v, (int, float)) or not lo <= float(v) <= hi:
+            out.append(f"vehicle.{key} = {v!r}; allowed: [{lo:g}, {hi:g}]")
+    return out
+
+
+def _check_scalars(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    d = ctx.data
+    out = []
+    if not float(d["alpha"]) > 0:
+        out.append(f"alpha = {d['alpha']!r}; allowed: > 0 (a decay rate)")
+    if not float(d["gamma"]) >= 0:
+        out.append(f"gamma = {d['gamma']!r}; allowed: >= 0")
+    if not float(d["tau"]) > 0:
+        out.append(f"tau = {d['tau']!r}; allowed: > 0")
+    if np.any(ctx.state_scale <= 0):
+        out.append("state_scale has entries <= 0")
+    return out
+
+
+def _check_vertex_set(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """Non-empty vertex set consistent with vertices_eta, normalization and U_s; the design
+    kind's structure (lti: one point; lpv-full: U_s = I; reduced: orthonormal U_s)."""
+    from lpvlane.synthesis.residual import BASIS_TOL
+
+    d = ctx.data
+    vt = ctx.vertices_theta
+    out = []
+    if vt.ndim != 2 or vt.shape[0] < 1 or vt.shape[1] != len(THETA_NAMES):
+        return [f"polytope.vertices_theta has shape {vt.shape}; allowed: (N >= 1, "
+                f"{len(THETA_NAMES)})"]
+    if ctx.gains.shape[0] != vt.shape[0]:
+        out.append(f"{ctx.gains.shape[0]} gains for {vt.shape[0]} vertices")
+    if vt[:, 0].min() <= 0:
+        out.append(f"vertex speed theta_1 = {vt[:, 0].min():.4g}; allowed: > 0 m/s")
+    kind = d["design"]
+    norm, us = d.get("normalization"), d.get("U_s")
+    if us is None or kind == "lti":
+        # unscheduled (lti): one vertex, one gain
+        if vt.shape[0] != 1 or us is not None:
+            out.append(f"{kind}: unscheduled (no U_s) allows exactly one vertex")
+        return out
+    if norm is None or d["polytope"].get("vertices_eta") is None:
+        return out + [f"{kind}: normalization and polytope.vertices_eta are required with U_s"]
+    off, sc = np.asarray(norm["offset"], float), np.asarray(norm["scale"], float)
+    u_s = np.asarray(us, float)
+    ve = np.asarray(d["polytope"]["vertices_eta"], float)
+    l, m = u_s.shape
+    if np.abs(u_s.T @ u_s - np.eye(m)).max() > BASIS_TOL:
+        out.append("U_s columns are not orthonormal")
+    if kind.startswith("lpv-full") and not np.allclose(u_s, np.eye(l), atol=BASIS_TOL):
+        out.append("lpv-full: U_s must be the identity")
+    rebuilt = off + sc * (ve @ u_s.T)
+    err = np.abs(rebuilt - vt) / sc
+    if err.max() > VERIFY_VERTEX_RTOL * max(1.0, float(np.abs(ve).max())):
+        out.append(f"vertices_theta differ from N^-1(U_s vertices_eta) by {err.max():.3g} "
+                   "(normalised units): vertices_eta, normalization or U_s do not belong to "
+                   "these vertices")
+    try:
+        polytope_from_vertices(ve)
+    except Exception as exc:  # noqa: BLE001 - any malformed polytope is a failed check
+        out.append(f"polytope.vertices_eta: {exc}")
+    return out
+
+
+def _check_models(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """Rebuild the vertex models from the vehicle numbers; the stored ones must match."""
+    a, b, e = ctx.models(ctx.vertices_theta)
+    ctx.A, ctx.B, ctx.E = a, b, e
+    out = []
+    for i, vm in enumerate(ctx.data["vertex_models"]):
+        if i >= a.shape[0] or not (
+                np.allclose(np.asarray(vm["A"], float), a[i], rtol=VERIFY_MODEL_RTOL, atol=1e-12)
+                and np.allclose(np.asarray(vm["B"], float), b[i], rtol=VERIFY_MODEL_RTOL,
+                                atol=1e-12)):
+            out.append(f"vertex model {i} differs from the vehicle numbers")
+    return out
+
+
+def _check_lmis(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The paper's Phi conditions with the physics models and the library's tolerances."""
+    d = ctx.data
+    r = certify(ctx.A, ctx.B, ctx.gains, ctx.P, float(d["tau"]), float(d["alpha"]),
+                float(d["gamma"]), state_scale=ctx.state_scale, margin=VERIFY_MARGIN,
+                min_eig_p=VERIFY_MIN_EIG_P)
+    for f in ("max_eig_phi", "worst_pair", "min_eig_P", "closed_loop_max_real", "gamma",
+              "alpha", "tau", "pair_max_eig"):
+        setattr(rep, f, getattr(r, f))
+    return list(r.reasons)
+
+
+def _check_constraints(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """Gain bound and initial set, with the bound the file claims (validated range)."""
+    from lpvlane.synthesis.certificate import check_constraints
+
+    gb = (ctx.data.get("settings") or {}).get("gain_bound_rad")
+    if gb is not None and (not isinstance(gb, (int, float)) or not 0 < float(gb) <= 1.5):
+        return [f"settings.gain_bound_rad = {gb!r}; allowed: (0, 1.5] rad or null"]
+    nums, reasons = check_constraints(ctx.P, ctx.gains, ctx.state_scale,
+                                      None if gb is None else float(gb))
+    rep.constraints = nums  # type: ignore[attr-defined]
+    return reasons
+
+
+def _check_residual(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The product-set certificate: basis, box against its data range and margin, witnesses
+    inside, Phi conditions at every product vertex rebuilt from physics, claimed coverage."""
+    from lpvlane.synthesis.residual import (INSIDE_TOL, MARGIN_ABS, certify_product,
+                                            product_set_from_controller)
+
+    d = ctx.data
+    try:
+        ps = product_set_from_controller(d)
+    except Exception as exc:  # noqa: BLE001 - malformed residual entry fails the check
+        return [f"residual: {exc}"]
+    if ps is None:
+        return ["residual: needs normalization and U_s"]
+    box = ps.residual
+    out = []
+    need_lo = box.data_lower - box.margin_rel * (box.data_upper - box.data_lower) - MARGIN_ABS
+    need_hi = box.data_upper + box.margin_rel * (box.data_upper - box.data_lower) + MARGIN_ABS
+    slack = 1e-9 * (1.0 + np.abs(need_lo) + np.abs(need_hi))
+    if np.any(box.lower > need_lo + slack) or np.any(box.upper < need_hi - slack):
+        out.append("residual box is smaller than its data range plus the stated margin")
+    wit = (d.get("data") or {}).get("witnesses")
+    cov = (d.get("certificate") or {}).get("coverage_collected")
+    if wit is None:
+        if cov is not None:
+            out.append("certificate.coverage_collected is claimed without data.witnesses")
+    else:
+        w = np.atleast_2d(np.asarray(wit, float))
+        if w.ndim != 2 or w.shape[1] != ps.l or not np.all(np.isfinite(w)):
+            out.append("data.witnesses: allowed an (n, 5) array of finite numbers")
+        else:
+            eta, zeta = ps.split(w)
+            if not np.all(box.data_lower - slack <= zeta.min(axis=0)) or not np.all(
+                    zeta.max(axis=0) <= box.data_upper + slack):
+                out.append("data.witnesses lie outside the stated residual data range")
+            if not np.all(ps.inside(w, INSIDE_TOL)):
+                out.append(f"{int(np.sum(~ps.inside(w, INSIDE_TOL)))} of {w.shape[0]} witness "
+                           "samples lie outside the certified set")
+    a, b, _ = ctx.models(ps.vertices_theta)
+    r = certify_product(ps, a, b, ctx.gains, ctx.P, float(d["tau"]), float(d["alpha"]),
+                        float(d["gamma"]), state_scale=ctx.state_scale, margin=VERIFY_MARGIN,
+                        min_eig_p=VERIFY_MIN_EIG_P)
+    rep.residual_max_eig_phi = r.max_eig_phi  # type: ignore[attr-defined]
+    out += [f"residual product set: {x}" for x in r.reasons]
+    if not out:
+        ctx.product_set = ps
+    return out
+
+
+def _check_invariant(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """Bounded-disturbance invariant ellipsoid: disturbance set rebuilt from the vehicle
+    numbers and the stated (speed range, kappa_max, a_y max); invariance LMIs in numpy over the
+    certified set (product set if present and certified, else the vertices); the stated bounds
+    are at least those implied by the stored Pz."""
+    from lpvlane.synthesis.invariant import (INVARIANT_TOL, _output_bounds,
+                                             check_bounded_invariant, curvature_disturbance_set)
+
+    inv = ctx.data.get("invariant")
+    if not isinstance(inv, dict) or "lambda" not in inv:
+        return []  # decay-based bound (schema /1): informative only
+    try:
+        pz = np.asarray(inv["Pz"], float).reshape(4, 4)
+        lam = float(inv["lambda"])
+        vr = tuple(float(v) for v in inv["speed_range_mps"])
+        km = float(inv["kappa_max_1pm"])
+        ay = None if inv.get("ay_max_mps2") is None else float(inv["ay_max_mps2"])
+        lk = float(ctx.vehicle["lookahead_m"])
+        dist = curvature_disturbance_set(
+            lambda v: model_from_numbers(ctx.vehicle, [v, 1.0, 1.0, 1.0, 1.0])[2], vr, km, lk,
+            ay)
+    except Exception as exc:  # noqa: BLE001 - malformed entry fails the check
+        return [f"invariant: {exc}"]
+    if not lam > 0:
+        return [f"invariant.lambda = {lam!r}; allowed: > 0"]
+    ps = ctx.product_set
+    if inv.get("vertex_set") == "residual product set":
+        if ps is None:
+            return ["invariant claims the residual product set, which is not certified"]
+        a, b, _ = ctx.models(ps.vertices_theta)
+        gi, pairs = ps.gain_index, ps.pairs
+    else:
+        a, b, gi, pairs = ctx.A, ctx.B, None, None
+    mx = check_bounded_invariant(a, b, ctx.gains, pz, lam, dist, lk, ctx.state_scale, gi, pairs)
+    out = []
+    if not mx <= INVARIANT_TOL:
+        out.append(f"invariant LMIs fail: max eig {mx:.3e} > {INVARIANT_TOL:g}")
+    try:
+        qz = np.linalg.inv(0.5 * (pz + pz.T))
+    except np.linalg.LinAlgError:
+        return out + ["invariant.Pz is singular"]
+    for key, val in _output_bounds(qz, ctx.gains, dist, lk).items():
+        if not float(inv.get(key, -1.0)) >= val * (1.0 - 1e-9):
+            out.append(f"invariant.{key} = {inv.get(key)!r} below the bound of its own Pz "
+                       f"({val:.6g})")
+    return out
+
+
+for _name, _key, _fn in (("vehicle", None, _check_vehicle), ("scalars", None, _check_scalars),
+                         ("vertex set", None, _check_vertex_set), ("models", None, _check_models),
+                         ("lmis", None, _check_lmis), ("constraints", None, _check_constraints),
+                         ("residual", "residual", _check_residual),
+                         ("invariant", "invariant", _check_invariant)):
+    register_recheck(_name, _key, _fn)
+# issue #10: the delay-margin certificate (numpy re-check in synthesis.delay)
+register_recheck("delay margin", "delay_margin", _delay_check)
+register_recheck("l2 gain", "l2_gain", _l2_check)
+
+
+def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,
+                           model_rtol: float | None = None) -> CertificateReport:
+    """Re-verify a controller from the file alone (numpy only, physics and library tolerances).
+
+    Checks, in order (:data:`RECHECKS`): the vehicle numbers are physical; ``alpha > 0``,
+    ``tau > 0``; a non-empty vertex set consistent with ``vertices_eta``, ``normalization`` and
+    ``U_s``; the vertex models rebuilt from the vehicle numbers (the stored ones must match and
+    are never used); ``Phi_pp < 0``, ``Phi_pq + Phi_qp < 0`` and ``P > 0`` with the library's
+    margin (the file's ``certificate.margin`` is ignored); the gain bound and the initial set;
+    the residual product set (when present: its box against the data range and margin, the
+    witness samples inside, the Phi conditions at every product vertex); the bounded invariant
+    ellipsoid (when present). ``certified`` is False with ``reasons`` on any failure; a file
+    that is structurally malformed raises ConfigError (one line naming the key).
+
+    ``margin`` may only make the LMI check stricter than the library's; ``model_rtol`` is
+    accepted for compatibility and ignored.
     """
     data = read_controller_json(path_or_dict)
-    a = np.array([vm["A"] for vm in data["vertex_models"]], float)
-    b = np.array([vm["B"] for vm in data["vertex_models"]], float)
-    k = np.array(data["gains"], float).reshape(a.shape[0], 1, a.shape[1])
-    p = np.array(data["P"], float)
-    mrg = data["certificate"].get("margin", 1e-9) if margin is None else margin
-    rep = certify(a, b, k, p, float(data["tau"]), float(data["alpha"]), float(data["gamma"]),
-                  state_scale=data.get("state_scale"), margin=mrg)
-    vt = data["polytope"]["vertices_theta"]
-    for i, th in enumerate(vt):
-        ai, bi, _ = model_from_numbers(data["vehicle"], th)
-        if not (np.allclose(ai, a[i], rtol=model_rtol, atol=1e-12)
-                and np.allclose(bi, b[i], rtol=model_rtol, atol=1e-12)):
-            rep.certified = False
-            rep.reasons.append(f"vertex model {i} differs from the vehicle numbers")
+    ctx = VerifyContext(data)
+    rep = CertificateReport(np.inf, (0, 0), -np.inf, [], float(data["gamma"]),
+                            float(data["alpha"]), float(data["tau"]), False)
+    reasons: list[str] = []
+    for name, key, fn in RECHECKS:
+        if key is not None and key not in data:
+            continue
+        if name in ("lmis", "residual", "invariant") and ctx.A is None:
+            break  # no physics models: nothing further can be checked
+        try:
+            reasons += fn(ctx, rep)
+        except (ValueError, np.linalg.LinAlgError, TypeError, KeyError, IndexError) as exc:
+            reasons.append(f"{name}: {type(exc).__name__}: {exc}")
+        if name == "vertex set" and reasons:
+            break  # an inconsistent vertex set makes every later number meaningless
+    if margin is not None and rep.max_eig_phi > -max(margin, VERIFY_MARGIN):
+        reasons.append(f"max eig Phi = {rep.max_eig_phi:.3e} > -{margin:g}")
+    rep.reasons = reasons
+    rep.certified = not reasons
     rep.gamma_required = data["certificate"].get("gamma_required")
     rep.gamma_holds = data["certificate"].get("gamma_holds")
+    rep.coverage_collected = (data["certificate"].get("coverage_collected")  # type: ignore
+                              if "residual" in data else None)
     return rep
 
 

@@ -101,3 +101,344 @@ def invariant_ellipsoid(P: np.ndarray, gains: np.ndarray, alpha: float, kappa_ma
         e_psi_max_rad=bound(np.array([0, 0, 1.0, 0])),
         steer_max_rad=max(bound(kp) for kp in k),
     )
+
+
+# ----------------------------------------------------------------------------- tight bound
+# The bound above is a Cauchy-Schwarz step on the decay certificate. The bounded-disturbance
+# ellipsoid below is optimised for the lane offset itself.
+#
+# Geometry: the look-ahead point P_L = CG + L (cos psi, sin psi) sees the lane bend away by
+# kappa L^2 / 2, so the CG offset is e_y = e_yL - L e_psi + c kappa, c = L^2 / 2 (same order of
+# approximation as the model's e_psiL - e_psi ~= -kappa L). In z = T x + e_1 c kappa
+# (T = I - L e_1 e_3', z_1 = e_y) and with delta = K x = K T^-1 z - K_1 c kappa:
+#
+#     z' = T A_cl T^-1 z + kappa T (b(V) - c B K_1),     b(V) = B_phi(V) [V, -L]'
+#
+# (curvature piecewise constant, dkappa/dt = 0, as in the model). kappa b(V) is linear in
+# s = (kappa, V kappa, V^2 kappa), whose set is conv{+-kbar(V) (1, V, V^2)}, kbar(V) =
+# min(kappa_max, a_y_max / V^2): an outer polytope of it (3-D hull of samples of the curve,
+# inflated to contain the whole curve) gives the disturbance vertices.
+
+#: Largest eigenvalue (scaled state, lambda_max(Q~) = 1) the numpy re-check of the bounded
+#: invariant LMIs accepts.
+INVARIANT_TOL: float = 1e-9
+#: Samples of the speed range for the disturbance hull.
+N_SPEED_SAMPLES: int = 8
+
+
+def lookahead_transform(lookahead_m: float) -> np.ndarray:
+    """T with ``T x = [e_yL - L e_psi, de_y, e_psi, r]`` (e_y up to the curve term c kappa)."""
+    t = np.eye(4)
+    t[0, 2] = -float(lookahead_m)
+    return t
+
+
+@dataclass(frozen=True)
+class DisturbanceSet:
+    """Outer polytope of ``s = (kappa, V kappa, V^2 kappa)`` and the model's map ``M`` with
+    ``kappa B_phi(V) [V, -L]' = M s``.
+
+    The set is ``{kappa (1, V, V^2) : V_lo <= V <= V_hi, |kappa| <= kappa_max, V^2 |kappa| <=
+    a_y_max}`` (the last bound only when ``ay_max_mps2`` is given: what the roll-limited speed
+    control guarantees). ``vertices`` (k, 3) are one of each +- pair of the symmetric outer
+    polytope's vertices (the invariance LMIs are even in the disturbance).
+    """
+
+    vertices: np.ndarray
+    M: np.ndarray
+    speed_range_mps: tuple[float, float]
+    kappa_max_1pm: float
+    ay_max_mps2: float | None
+    lookahead_m: float
+
+    def as_dict(self) -> dict:
+        return {"speed_range_mps": list(self.speed_range_mps),
+                "kappa_max_1pm": self.kappa_max_1pm, "ay_max_mps2": self.ay_max_mps2,
+                "lookahead_m": self.lookahead_m, "n_vertices_half": int(self.vertices.shape[0]),
+                "statement": "curvature kappa piecewise constant with |kappa| <= kappa_max_1pm, "
+                             "V in speed_range_mps" + (", V^2 |kappa| <= ay_max_mps2"
+                                                       if self.ay_max_mps2 is not None else "")
+                             + "; varphi = kappa [V, -L] enters through the model's B_phi(V)"}
+
+
+def curvature_disturbance_set(e_of_speed, speed_range_mps: tuple[float, float],
+                              kappa_max_1pm: float, lookahead_m: float,
+                              ay_max_mps2: float | None = None,
+                              n_speeds: int = N_SPEED_SAMPLES) -> DisturbanceSet:
+    """Build the :class:`DisturbanceSet` from the model's disturbance matrix.
+
+    Parameters
+    ----------
+    e_of_speed : callable
+        ``V [m/s] -> B_phi`` (n, 2) of the model at that speed (from
+        :func:`lpvlane.vehicle.lateral.lane_keeping_lpv` or from the vehicle numbers of a
+        controller.json); it must be affine in V and independent of the other theta entries.
+    speed_range_mps, kappa_max_1pm, lookahead_m, ay_max_mps2 : the set (SI units).
+    n_speeds : samples of the speed range for the hull (the kink V* = sqrt(a_y / kappa_max)
+        is added); the hull is then scaled up until a 50x denser sample of the curve is inside.
+    """
+    from scipy.spatial import ConvexHull
+
+    check_positive("kappa_max_1pm", kappa_max_1pm, context="curvature_disturbance_set")
+    vlo, vhi = float(speed_range_mps[0]), float(speed_range_mps[1])
+    if not 0 < vlo < vhi:
+        raise ParameterError("speed_range_mps", speed_range_mps, "0 < low < high")
+    if ay_max_mps2 is not None:
+        check_positive("ay_max_mps2", ay_max_mps2, context="curvature_disturbance_set")
+    lk = float(lookahead_m)
+    e0 = np.asarray(e_of_speed(0.0), float)
+    e1 = np.asarray(e_of_speed(1.0), float) - e0
+    if not np.allclose(np.asarray(e_of_speed(vhi), float), e0 + vhi * e1, rtol=1e-9, atol=1e-12):
+        raise ParameterError("B_phi(V)", "not affine in V", "B_phi = E0 + V E1")
+    # kappa E(V) [V, -L] = kappa (E0 + V E1) [V, -L] = M (kappa, V kappa, V^2 kappa)
+    m = np.stack([-lk * e0[:, 1], e0[:, 0] - lk * e1[:, 1], e1[:, 0]], axis=1)
+
+    def curve(v: np.ndarray) -> np.ndarray:
+        kbar = np.full_like(v, kappa_max_1pm) if ay_max_mps2 is None else np.minimum(
+            kappa_max_1pm, ay_max_mps2 / v**2)
+        return kbar[:, None] * np.stack([np.ones_like(v), v, v**2], axis=1)
+
+    v = np.linspace(vlo, vhi, n_speeds)
+    if ay_max_mps2 is not None:
+        vk = float(np.sqrt(ay_max_mps2 / kappa_max_1pm))
+        if vlo < vk < vhi:
+            v = np.sort(np.append(v, vk))
+    pts = curve(v)
+    sc = np.abs(pts).max(axis=0)
+    hull = ConvexHull(np.vstack([pts, -pts]) / sc)
+    dense = curve(np.linspace(vlo, vhi, 50 * n_speeds)) / sc
+    a, b = hull.equations[:, :3], hull.equations[:, 3]
+    gauge = float(np.max((dense @ a.T) / -b[None, :]))
+    verts = np.vstack([pts, -pts])[hull.vertices] * max(1.0, gauge) * (1.0 + 1e-9)
+    half = []
+    for w in verts:
+        if not any(np.allclose(w, -h, rtol=1e-12, atol=0.0) for h in half):
+            half.append(w)
+    return DisturbanceSet(np.array(half), m, (vlo, vhi), float(kappa_max_1pm), ay_max_mps2, lk)
+
+
+def _pair_terms(A, B, gains, gain_index, pairs, dist: DisturbanceSet, lookahead_m: float):
+    """For every LMI pair (i, j), in z coordinates: the summed closed-loop matrix term list and
+    the (4, 3) disturbance map G with ``w = G s``; multiplicity c (1 for i = j, else 2)."""
+    nv = A.shape[0]
+    g = np.arange(nv) if gain_index is None else np.asarray(gain_index, int)
+    k = np.asarray(gains, float).reshape(-1, 1, A.shape[1])
+    t = lookahead_transform(lookahead_m)
+    ti = np.linalg.inv(t)
+    c_curve = 0.5 * lookahead_m**2
+    todo = [(p, q) for p in range(nv) for q in range(p, nv)] if pairs is None else pairs
+    out = []
+    for i, j in todo:
+        terms = [(i, g[j])] if i == j else [(i, g[j]), (j, g[i])]
+        acl = [t @ (A[a] + B[a] @ k[kk]) @ ti for a, kk in terms]
+        gmap = np.zeros((4, 3))
+        for a, kk in terms:
+            gmap += t @ dist.M
+            # z = T x + e_1 c kappa: x = T^-1 z - e_1 c kappa, so A_cl x adds -c A_cl e_1 kappa
+            gmap[:, 0] -= c_curve * (t @ (A[a][:, 0] + B[a][:, 0] * k[kk][0, 0]))
+        out.append((acl, gmap, len(terms)))
+    return out
+
+
+def invariant_matrices(A, B, gains, Pz: np.ndarray, lam: float, dist: DisturbanceSet,
+                       lookahead_m: float, gain_index=None, pairs=None) -> list[np.ndarray]:
+    """The bounded-disturbance invariance conditions in P form, z coordinates (all <= 0):
+
+    ``[[sum (Az' Pz + Pz Az) + c lam Pz, Pz w], [w' Pz, -c lam]]`` for every LMI pair (c terms)
+    and every disturbance vertex (``w = G s``). Then ``dV/dt <= -lam (V - 1)`` for
+    ``V = z' Pz z``: ``{V <= 1}`` is invariant and attractive, and ``|e_y| = |z_1| <=
+    sqrt(Pz^-1 [0, 0])``.
+    """
+    out = []
+    for acl, gmap, c in _pair_terms(A, B, gains, gain_index, pairs, dist, lookahead_m):
+        top = sum(a.T @ Pz + Pz @ a for a in acl) + c * lam * Pz
+        for s in dist.vertices:
+            pw = (Pz @ (gmap @ s))[:, None]
+            out.append(np.block([[top, pw], [pw.T, -c * lam * np.ones((1, 1))]]))
+    return out
+
+
+def check_bounded_invariant(A, B, gains, Pz: np.ndarray, lam: float, dist: DisturbanceSet,
+                            lookahead_m: float, state_scale: np.ndarray, gain_index=None,
+                            pairs=None) -> float:
+    """Largest eigenvalue of the invariance conditions, evaluated in the scaled z state
+    (``D^-1 z``) with the P block normalised by ``lambda_max(D Pz D)`` (level stays 1)."""
+    d = np.asarray(state_scale, float)
+    mats = invariant_matrices(A, B, gains, Pz, lam, dist, lookahead_m, gain_index, pairs)
+    dd = np.append(d, 1.0)
+    sc = max(float(np.linalg.eigvalsh(Pz * d[:, None] * d[None, :])[-1]), 1e-300)
+    return max(float(np.linalg.eigvalsh(0.5 * (mm + mm.T) * dd[:, None] * dd[None, :])[-1])
+               for mm in mats) / sc
+
+
+@dataclass(frozen=True)
+class BoundedInvariant:
+    """Smallest-|e_y| invariant ellipsoid ``{z : z' Pz z <= 1}`` under the disturbance set
+    (z = CG-offset coordinates, see the section comment)."""
+
+    Pz: np.ndarray
+    lam: float
+    e_y_max_m: float
+    e_yL_max_m: float
+    e_psi_max_rad: float
+    steer_max_rad: float
+    disturbance: DisturbanceSet
+    max_eig: float
+    n_lmis: int
+    solve_s: float
+    set_name: str
+
+    def as_dict(self) -> dict:
+        d = self.disturbance
+        return {"kind": "bounded-disturbance LMI, min |e_y| extent", "level": 1.0,
+                "coordinates": "z = [e_yL - L e_psi + (L^2/2) kappa, de_y, e_psi, r]",
+                "Pz": self.Pz.tolist(), "lambda": self.lam, "e_y_max_m": self.e_y_max_m,
+                "e_yL_max_m": self.e_yL_max_m, "e_psi_max_rad": self.e_psi_max_rad,
+                "steer_max_rad": self.steer_max_rad, "kappa_max_1pm": d.kappa_max_1pm,
+                "speed_range_mps": list(d.speed_range_mps), "ay_max_mps2": d.ay_max_mps2,
+                "disturbance": d.as_dict(), "max_eig": self.max_eig, "n_lmis": self.n_lmis,
+                "solve_s": self.solve_s, "vertex_set": self.set_name}
+
+
+def _output_bounds(qz: np.ndarray, gains: np.ndarray, dist: DisturbanceSet,
+                   lookahead_m: float) -> dict:
+    """Bounds on the ellipsoid {z' Qz^-1 z <= 1} and |kappa| <= kappa_max.
+
+    e_y = z_1; e_psi = z_3; e_yL = z_1 + L z_3 - c kappa; delta = K T^-1 z - K_1 c kappa.
+    """
+    t = lookahead_transform(lookahead_m)
+    ti = np.linalg.inv(t)
+    c = 0.5 * lookahead_m**2
+    km = dist.kappa_max_1pm
+
+    def ext(h: np.ndarray) -> float:
+        return float(np.sqrt(max(h @ qz @ h, 0.0)))
+
+    kk = np.asarray(gains, float).reshape(-1, 4)
+    return {"e_y_max_m": ext(np.array([1.0, 0, 0, 0])),
+            "e_psi_max_rad": ext(np.array([0, 0, 1.0, 0])),
+            "e_yL_max_m": ext(np.array([1.0, 0, lookahead_m, 0])) + c * km,
+            "steer_max_rad": max(ext(k @ ti) + abs(k[0]) * c * km for k in kk)}
+
+
+def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
+                      state_scale: np.ndarray, *, gain_index=None, pairs=None,
+                      set_name: str = "", solvers: tuple[str, ...] = ("CLARABEL", "SCS"),
+                      lam_range: tuple[float, float] = (0.1, 3.0), n_grid: int = 4,
+                      n_refine: int = 3) -> BoundedInvariant | None:
+    """Invariant ellipsoid of smallest ``|e_y|`` extent for fixed gains (analysis LMI).
+
+    For fixed ``lam``, with ``Qz = Pz^-1`` and the congruence ``diag(Qz, 1)``, the conditions
+    of :func:`invariant_matrices` are LMIs ``[[sum He(Az Qz) + c lam Qz, w], [w', -c lam]] <= 0``
+    (pairwise sums as in the design, every disturbance vertex); ``min Qz[0, 0]`` is an SDP and
+    ``lam`` is searched (log grid, then golden section; compiled once, lam a parameter). The
+    result is re-checked in numpy in P form; None if no lam is feasible or the re-check fails.
+    """
+    import time
+    import warnings
+
+    import cvxpy as cp
+    from scipy import sparse
+
+    d = np.asarray(state_scale, float)
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[1]
+    terms = _pair_terms(A, B, gains, gain_index, pairs, dist, lookahead_m)
+    # Scaled z: z~ = D^-1 z, Az~ = D^-1 Az D, w~ = D^-1 w, Q~ = D^-1 Qz D^-1.
+    basis = []
+    for i in range(n):
+        for j in range(i, n):
+            e = np.zeros((n, n))
+            e[i, j] = e[j, i] = 1.0
+            basis.append(e)
+    basis = np.array(basis)
+    nq = basis.shape[0]
+    q = cp.Variable(nq)
+    lam = cp.Parameter(nonneg=True)
+    s5 = n + 1
+    g_rows, h_rows, c_rows, w_rows = [], [], [], []
+    for acl, gmap, c in terms:
+        acs = [a * d[None, :] / d[:, None] for a in acl]
+        gq = np.zeros((nq, s5, s5))
+        for a in acs:
+            gq[:, :n, :n] += a[None] @ basis + basis @ a.T[None]
+        hq = np.zeros((nq, s5, s5))
+        hq[:, :n, :n] = c * basis
+        cl = np.zeros((s5, s5))
+        cl[n, n] = -c
+        for s in dist.vertices:
+            w = (gmap @ s) / d
+            cw = np.zeros((s5, s5))
+            cw[:n, n] = cw[n, :n] = w
+            g_rows.append(gq.reshape(nq, -1).T)
+            h_rows.append(hq.reshape(nq, -1).T)
+            c_rows.append(cl.ravel())
+            w_rows.append(cw.ravel())
+    nb = len(g_rows)
+    G = sparse.csr_matrix(np.vstack(g_rows))
+    H = sparse.csr_matrix(np.vstack(h_rows))
+    Cl = np.concatenate(c_rows)
+    Cw = np.concatenate(w_rows)
+    big = G @ q + lam * (H @ q + Cl) + Cw
+    cons = [cp.reshape(big[k * s5 * s5:(k + 1) * s5 * s5], (s5, s5), order="C") << 0
+            for k in range(nb)]
+    qmat = cp.reshape(basis.reshape(nq, -1).T @ q, (n, n), order="C")
+    cons.append(qmat >> 1e-9 * np.eye(n))
+    prob = cp.Problem(cp.Minimize(q[0]), cons)  # q[0] = Q~[0, 0] = Qz[0, 0] / D_0^2
+    t0 = time.perf_counter()
+    last: dict[float, np.ndarray] = {}
+
+    def solve(lv: float) -> float:
+        lam.value = float(lv)
+        for solver in solvers:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    prob.solve(solver=solver)
+                except (cp.SolverError, ValueError, ZeroDivisionError):
+                    continue
+            if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and q.value is not None:
+                last[float(lv)] = np.asarray(q.value, float).copy()
+                return float(prob.value)
+        return np.inf
+
+    grid = np.geomspace(lam_range[0], lam_range[1], n_grid)
+    vals = np.array([solve(g) for g in grid])
+    if not np.isfinite(vals).any():
+        return None
+    k = int(np.argmin(vals))
+    lo, hi = np.log(grid[max(k - 1, 0)]), np.log(grid[min(k + 1, n_grid - 1)])
+    gr = 0.5 * (np.sqrt(5.0) - 1.0)
+    a, b = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    fa, fb = solve(np.exp(a)), solve(np.exp(b))
+    for _ in range(n_refine):
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - gr * (hi - lo)
+            fa = solve(np.exp(a))
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + gr * (hi - lo)
+            fb = solve(np.exp(b))
+    best_l = min(last, key=lambda l: float(last[l][0]))
+    qs = np.einsum("k,kij->ij", last[best_l], basis)
+    qz = qs * d[:, None] * d[None, :]
+    pz = np.linalg.inv(0.5 * (qz + qz.T))
+    max_eig = check_bounded_invariant(A, B, gains, pz, best_l, dist, lookahead_m, d,
+                                      gain_index, pairs)
+    if not max_eig <= INVARIANT_TOL:
+        # Solver tolerance: a slightly larger ellipsoid (Pz / (1 + eps)) keeps the (1,1)
+        # block and shrinks the w coupling, so it passes when the violation is rounding.
+        for infl in (1e-6, 1e-4, 1e-2):
+            m2 = check_bounded_invariant(A, B, gains, pz / (1.0 + infl), best_l, dist,
+                                         lookahead_m, d, gain_index, pairs)
+            if m2 <= INVARIANT_TOL:
+                pz, qz, max_eig = pz / (1.0 + infl), qz * (1.0 + infl), m2
+                break
+        else:
+            return None
+    bounds = _output_bounds(qz, gains, dist, lookahead_m)
+    return BoundedInvariant(Pz=pz, lam=float(best_l), disturbance=dist, max_eig=max_eig,
+                            n_lmis=nb, solve_s=time.perf_counter() - t0, set_name=set_name,
+                            **bounds)

@@ -49,8 +49,14 @@ from lpvlane.lpv.polytope import Box, Simplex, polytope_from_vertices
 from lpvlane.validation import check_range
 
 #: Default margin of the residual box: each side is pushed out by this fraction of the data's
-#: range of that residual coordinate (plus :data:`MARGIN_ABS`).
-DEFAULT_MARGIN_REL: float = 0.05
+#: range of that residual coordinate (plus :data:`MARGIN_ABS`). 1.0 = the box is three times
+#: the data range: the collected highway data do not contain every stiffness combination met
+#: at low speed and high lateral acceleration (interchange, ~48 km/h on 80 m), whose residual
+#: lies up to 0.9 data widths below the data's range; the robust design is feasible with it.
+DEFAULT_MARGIN_REL: float = 1.0
+#: Margins tried, largest first, when an existing design is certified over the product set
+#: (:func:`attach_certificates`): the largest one whose certificate holds is reported.
+CERTIFY_MARGINS: tuple[float, ...] = (1.0, 0.25, 0.05, 0.0)
 #: Absolute widening of every residual interval (keeps a constant coordinate full-dimensional).
 MARGIN_ABS: float = 1e-9
 #: Tolerance of the membership test (normalised units, as in lpv.membership).
@@ -449,7 +455,7 @@ def _product_outcome(ps: ProductSet, A, B, out, alpha: float, gamma: float, s):
     return k, p, tau, rep, nums
 
 
-def synthesize_product(ps: ProductSet, lpv, settings, kind: str = "lpv-robust",
+def synthesize_product(ps: ProductSet, lpv, settings, kind: str = "lpv-reduced-robust",
                        with_alpha_max: bool = True) -> dict:
     """Residual-aware synthesis: the existing LMIs (:func:`lpvlane.synthesis.lmi.build_problem`,
     same objective, gain bound, normalisation) over the product set with tied gains.
@@ -512,14 +518,15 @@ def synthesize_product(ps: ProductSet, lpv, settings, kind: str = "lpv-robust",
             "objective_value": out.objective_value, "constraints": nums}
 
 
-#: Design kind of the residual-aware reduced design.
-ROBUST_KIND = "lpv-robust"
+#: Design kind of the residual-aware reduced design (``synthesis.design`` dispatches it here,
+#: with the robust settings).
+ROBUST_KIND = "lpv-reduced-robust"
 
 
 def design_robust(reduction: dict, lpv, settings, theta_data: np.ndarray, *,
                   margin_rel: float = DEFAULT_MARGIN_REL, kappa_max: float | None = None,
                   with_alpha_max: bool = True):
-    """The reduced design synthesised over the product set (``lpv-robust``).
+    """The reduced design synthesised over the product set (``lpv-reduced-robust``).
 
     Same settings, objective and vertex gains layout as ``lpv-reduced`` (gains at the eta
     vertices, scheduled online on eta alone), but the LMIs hold at every product vertex, so the
@@ -562,20 +569,22 @@ def design_product_set(design, reduction: dict | None, theta: np.ndarray,
                        margin_rel: float = DEFAULT_MARGIN_REL) -> ProductSet | None:
     """The product set a design is certified over: the residual product set for the reduced
     designs, the theta box itself for ``lpv-full`` (no residual), None for ``lti``."""
-    if design.kind == "lti" or reduction is None:
+    if reduction is None or design.vertices_eta is None:
         return None
     if "product_set" in design.extra:
         return design.extra["product_set"]
     norm = Normalization.from_dict(reduction["normalization"])
-    if design.kind == "lpv-full":
+    if design.kind.startswith("lpv-full"):
         l = norm.n_vars
         return ProductSet(norm, np.eye(l), np.asarray(design.vertices_eta, float),
                           residual_box(theta, norm, np.zeros((l, 0)), margin_rel))
+    if not design.kind.startswith("lpv-reduced") or design.extra.get("U_s") is not None:
+        return None  # scheduled on another basis: no residual product set of this reduction
     return product_set_from_reduction(reduction, theta, margin_rel)
 
 
 def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray | None, *,
-                        margin_rel: float = DEFAULT_MARGIN_REL) -> dict:
+                        margins: tuple[float, ...] = CERTIFY_MARGINS) -> dict:
     """Residual-aware certificate, re-checked constraints and certified coverage of a design.
 
     Stores in ``design.extra``: ``product_set`` (or absent), ``residual_report`` (the product
@@ -583,6 +592,9 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
     bound and initial set, :func:`~lpvlane.synthesis.certificate.check_constraints`),
     ``coverage_collected`` (fraction of ``theta`` in the certified set: the product set when
     its certificate holds, else the design's own eta-only set) and returns that dict.
+    A design synthesised over a product set (:func:`design_robust`) keeps its own; for the
+    others the residual box margins ``margins`` are tried, largest first, and the first whose
+    product certificate (the design's P, K, tau at its alpha and gamma) holds is kept.
     A failed constraint re-check makes ``design.certified`` False.
     """
     from lpvlane.synthesis.certificate import check_constraints
@@ -597,19 +609,27 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
     if theta is None:
         return design.extra
     theta = np.atleast_2d(np.asarray(theta, float))
-    ps = design_product_set(design, reduction, theta, margin_rel)
-    if ps is not None and "residual_report" not in design.extra:
-        A, B, _ = lpv.evaluate(ps.vertices_theta)
-        design.extra["residual_report"] = certify_product(
-            ps, A, B, design.gains, design.P, design.tau, design.alpha, design.gamma,
-            state_scale=s.state_scale, margin=s.certificate_margin, min_eig_p=s.min_eig_p)
+    ps = None
+    if "residual_report" in design.extra:
+        ps = design_product_set(design, reduction, theta)
+    else:
+        for mr in margins:
+            ps = design_product_set(design, reduction, theta, mr)
+            if ps is None:
+                break
+            A, B, _ = lpv.evaluate(ps.vertices_theta)
+            design.extra["residual_report"] = certify_product(
+                ps, A, B, design.gains, design.P, design.tau, design.alpha, design.gamma,
+                state_scale=s.state_scale, margin=s.certificate_margin, min_eig_p=s.min_eig_p)
+            if design.extra["residual_report"].certified or ps.residual.dim == 0:
+                break
     rep = design.extra.get("residual_report")
     if ps is not None and rep is not None and rep.certified and design.certified:
         design.extra["product_set"] = ps
         design.extra["coverage_collected"] = ps.coverage(theta)
     else:
         design.extra.pop("product_set", None)
-        if design.kind == "lti":
+        if design.vertices_eta is None:
             vt = np.asarray(design.vertices_theta, float)[0]
             cov = float(np.mean(np.all(np.isclose(theta, vt, rtol=1e-9, atol=0.0), axis=1)))
         elif ps is not None:
@@ -620,3 +640,76 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
             cov = float("nan")
         design.extra["coverage_collected"] = cov if design.certified else 0.0
     return design.extra
+
+
+def attach_invariant(design, lpv, theta: np.ndarray | None, kappa_max_1pm: float,
+                     ay_max_mps2: float | None, speed_range_mps: tuple[float, float] | None = None):
+    """Bounded-disturbance invariant ellipsoid of smallest |e_y| for a design (analysis LMI).
+
+    Over the certified product set when :func:`attach_certificates` found one (the bound then
+    holds for the real vehicle while theta stays in the certified set), else over the design's
+    own vertices (``set_name`` says which). The disturbance set is built from the model's
+    B_phi (:func:`lpvlane.synthesis.invariant.curvature_disturbance_set`) with the data's
+    speed range (or ``speed_range_mps``), ``kappa_max_1pm`` and, when given, the roll-limited
+    lateral acceleration ``ay_max_mps2``. Stored as ``design.extra["bounded_invariant"]``
+    (None if infeasible); lpv-full (32 vertices, 528 pair LMIs per disturbance vertex) is
+    skipped (too slow for the default run).
+    """
+    from lpvlane.synthesis.invariant import bounded_invariant, curvature_disturbance_set
+
+    if design.kind.startswith("lpv-full") or theta is None:
+        return None
+    th = np.atleast_2d(np.asarray(theta, float))
+    vr = speed_range_mps or (float(th[:, 0].min()), float(th[:, 0].max()))
+    lk = float(lpv.meta.get("lookahead_m", 10.0))
+
+    def e_of_speed(v: float) -> np.ndarray:
+        t = np.zeros(lpv.n_params)
+        t[0] = v
+        return lpv.evaluate(t)[2]
+
+    dist = curvature_disturbance_set(e_of_speed, vr, kappa_max_1pm, lk, ay_max_mps2)
+    ps = design.extra.get("product_set")
+    if ps is not None:
+        A, B, _ = lpv.evaluate(ps.vertices_theta)
+        gi, pairs, name = ps.gain_index, ps.pairs, "residual product set"
+    else:
+        A, B, _ = lpv.evaluate(design.vertices_theta)
+        gi, pairs, name = None, None, "design vertices only"
+    inv = bounded_invariant(A, B, design.gains, dist, lk, design.settings.state_scale,
+                            gain_index=gi, pairs=pairs, set_name=name)
+    design.extra["bounded_invariant"] = inv
+    return inv
+
+
+#: Factor on the roll-limited lateral acceleration in the disturbance set: the speed
+#: controller tracks the roll-limited profile with a small lag (measured on the interchange:
+#: max V^2 |kappa| 1.2 % above the steady-state bound).
+AY_TRACKING_FACTOR: float = 1.05
+
+
+def roll_limited_ay(vehicle, roll_max_rad: float) -> float:
+    """The lateral acceleration the roll-limited speed profile allows, ``V^2 / R`` at the
+    paper's bound (independent of R), times :data:`AY_TRACKING_FACTOR` [m/s^2]."""
+    from lpvlane.vehicle.roll import roll_limited_speed_mps
+
+    r = 100.0
+    return AY_TRACKING_FACTOR * float(roll_limited_speed_mps(vehicle, r, roll_max_rad)) ** 2 / r
+
+
+def design_certified(kind: str, reduction: dict, lpv, settings, theta: np.ndarray | None,
+                     kappa_max_1pm: float | None, ay_max_mps2: float | None = None,
+                     with_alpha_max: bool = True, invariant: bool = True):
+    """Every design kind (:data:`lpvlane.synthesis.design.DESIGN_KINDS`) with the certificates of
+    this module attached: the residual product-set certificate and coverage
+    (:func:`attach_certificates`) and the bounded invariant ellipsoid
+    (:func:`attach_invariant`). What ``lpvlane design`` and ``reproduce`` call."""
+    from lpvlane.synthesis.design import DEFAULT_KAPPA_MAX
+    from lpvlane.synthesis.design import design as _design
+
+    km = DEFAULT_KAPPA_MAX if kappa_max_1pm is None else kappa_max_1pm
+    d = _design(kind, reduction, lpv, settings, theta, km, with_alpha_max)
+    attach_certificates(d, reduction, lpv, theta)
+    if invariant and d.certified:
+        attach_invariant(d, lpv, theta, km, ay_max_mps2)
+    return d
