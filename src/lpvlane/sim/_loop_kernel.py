@@ -5,7 +5,8 @@
 and camera frame of :mod:`lpvlane.road._kernel`, the lane-state estimator of
 :mod:`lpvlane.control.estimator`, the membership kernels of :mod:`lpvlane.lpv.membership`, the
 plant integrator of :mod:`lpvlane.plant.kernel`) and writes one row of ``LOG_COLUMNS`` per
-logged step. All loop state lives in the arrays passed in, so the kernel can return to Python
+logged step (stored column-major: ``log[column, row]``, so each result column is contiguous).
+All loop state lives in the arrays passed in, so the kernel can return to Python
 (more camera noise or log rows needed) and resume exactly where it stopped.
 
 Layouts: ``prm`` float parameters ``P_*``, ``ip`` integer parameters ``Q_*``, ``ws`` float
@@ -19,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-from lpvlane.control.estimator import LS_INIT, lane_estimator_update
+from lpvlane.control.estimator import LS_INIT, lane_estimator_fuse
 from lpvlane.control.feedforward import curvature_at, feedforward_reference
 from lpvlane.control.lateral import gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
@@ -112,7 +113,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             wi[I_K] = k
             wi[I_NEED_FRAME] = kc
             return R_NEED_NOISE
-        if k % log_every == 0 and wi[I_ROW] >= log.shape[0]:
+        if k % log_every == 0 and wi[I_ROW] >= log.shape[1]:
             wi[I_K] = k
             return R_LOG_FULL
         x = xp[PK.S_X]
@@ -167,12 +168,15 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         r_meas = r + prm[P_IMU_BIAS]
         r_meas = r_meas + (imu_noise[k] if ip[Q_IMU_NOISE] != 0 else 0.0)
         if held[RK.F_VALID] != 0.0:
-            lane_estimator_update(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
-                                  1.0, held[H_TIME], held[RK.F_EY], held[RK.F_EPSI],
-                                  held[RK.F_EYL], held[RK.F_EPSIL], held[RK.F_KAPPA], xhat)
+            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+                                1.0, held[H_TIME], held[RK.F_EY], held[RK.F_EPSI],
+                                held[RK.F_EYL], held[RK.F_EPSIL], held[RK.F_KAPPA],
+                                held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
+                                held[RK.F_C0 + 3], xhat)
         else:
-            lane_estimator_update(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
-                                  0.0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, xhat)
+            nan = math.nan
+            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+                                0.0, nan, 0.0, 0.0, 0.0, 0.0, 0.0, nan, nan, nan, nan, xhat)
         de_y_true = vy * math.cos(he) + vx * math.sin(he)
         if ip[Q_USE_TRUE] != 0:
             xc[0] = e_yl_true
@@ -271,7 +275,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                    cr_true / vx, mn, cf, cr, c_est[0], c_est[1], steer_ff)
             for i in range(24):
                 vals[i] = sig[i]
-            _log_row(log[wi[I_ROW]], ws[W_TPLANT], xp, aux, vals, kappa_ff)
+            _log_row(log[:, wi[I_ROW]], ws[W_TPLANT], xp, aux, vals, kappa_ff)
             wi[I_ROW] += 1
         # --- plant ---------------------------------------------------------------------------
         status, done = PK.integrate(xp, delta, fx, n_sub, prm[P_DT_PLANT], ip[Q_METHOD], pp,

@@ -208,7 +208,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     wi[LK.I_NOISE_K0] = -(2 ** 62)  # no frame noise drawn yet: the kernel asks for it
     est_steps = _estimated_steps(profile, road.length_m, 0.0 if st.speed_control else cruise,
                                  n_steps, dt)
-    log = np.empty((est_steps // log_every + 2, len(LOG_COLUMNS)))
+    log = np.empty((len(LOG_COLUMNS), est_steps // log_every + 2))  # column-major rows
     poses = np.zeros((nbuf, 4))
     held = np.zeros(LK.H_SIZE)
     n_v = lateral._gains.shape[0]
@@ -233,7 +233,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
             wi[LK.I_NOISE_K0] = k0
             continue
         if code == LK.R_LOG_FULL:
-            log = np.concatenate([log, np.empty_like(log)])
+            log = np.concatenate([log, np.empty_like(log)], axis=1)
             continue
         break
     # Bookkeeping as the Python loop leaves it.
@@ -251,7 +251,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     lateral.stats.samples_outside_polytope = int(getattr(sch, "outside_count", 0)) - outside0
     lateral.last_xi = xi.copy() if wi[LK.I_HAS_XI] else None
     plant._t = float(ws[LK.W_TPLANT])
-    rows = log[: int(wi[LK.I_ROW])]
+    rows = log[:, : int(wi[LK.I_ROW])]
     extra = {
         "scheduling": st.scheduling,
         "feedforward": st.feedforward,
@@ -298,7 +298,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
 
 def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free,
             extra) -> SimResult:
-    cols = {c: rows[:, i].copy() for i, c in enumerate(columns)}
+    cols = {c: rows[i].copy() for i, c in enumerate(columns)}
     meta = {
         "name": name,
         "design": lateral.design,
