@@ -710,6 +710,11 @@ def design_certified(kind: str, reduction: dict, lpv, settings, theta: np.ndarra
     km = DEFAULT_KAPPA_MAX if kappa_max_1pm is None else kappa_max_1pm
     d = _design(kind, reduction, lpv, settings, theta, km, with_alpha_max)
     attach_certificates(d, reduction, lpv, theta)
+    if not d.certified:
+        from lpvlane.errors import CertificateError
+
+        raise CertificateError(f"{kind}: the numpy re-check of the synthesis constraints "
+                               f"fails: {'; '.join(d.certificate.reasons)}")
     if invariant and d.certified:
         attach_invariant(d, lpv, theta, km, ay_max_mps2)
     return d
