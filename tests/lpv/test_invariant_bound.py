@@ -1,0 +1,103 @@
+"""Bounded-disturbance invariant ellipsoid: brute force (random disturbances and parameter
+paths in the set never leave it) and the numpy re-check of a stored bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lpvlane.synthesis import SynthesisSettings
+from lpvlane.synthesis.design import design_lti
+from lpvlane.synthesis.invariant import (bounded_invariant, check_bounded_invariant,
+                                         curvature_disturbance_set, lookahead_transform)
+from lpvlane.vehicle import lane_keeping_lpv, load_vehicle, theta_from
+
+V_RANGE = (14.0, 26.0)
+KAPPA_MAX = 1.0 / 80.0
+AY_MAX = 2.4
+
+
+@pytest.fixture(scope="module")
+def case():
+    veh = load_vehicle("bmw_320i")
+    lpv = lane_keeping_lpv(veh)
+    lk = veh.lookahead_m
+    vt = theta_from(np.array(V_RANGE), np.array([70e3, 74e3]), np.array([61e3, 57e3]))
+    A, B, _ = lpv.evaluate(vt)
+    s = SynthesisSettings()
+    gains = np.concatenate([design_lti(lpv, t, s, kappa_max=None, with_alpha_max=False).gains
+                            for t in vt])
+
+    def e_of(v):
+        t = np.zeros(5)
+        t[0] = v
+        return lpv.evaluate(t)[2]
+
+    dist = curvature_disturbance_set(e_of, V_RANGE, KAPPA_MAX, lk, AY_MAX)
+    inv = bounded_invariant(A, B, gains, dist, lk, s.state_scale, gain_index=[0, 1],
+                            pairs=[(0, 0), (0, 1), (1, 1)])
+    assert inv is not None
+    return {"A": A, "B": B, "K": gains, "inv": inv, "lk": lk, "e_of": e_of, "s": s,
+            "dist": dist}
+
+
+def test_disturbance_set_contains_the_curve(case):
+    dist = case["dist"]
+    # every (kappa, V kappa, V^2 kappa) of the stated set is a convex combination of +-vertices
+    from scipy.optimize import linprog
+
+    verts = np.vstack([dist.vertices, -dist.vertices])
+    for v in np.linspace(*V_RANGE, 37):
+        k = min(KAPPA_MAX, AY_MAX / v**2)
+        pt = k * np.array([1.0, v, v * v])
+        res = linprog(np.zeros(len(verts)), A_eq=np.vstack([verts.T, np.ones(len(verts))]),
+                      b_eq=np.append(pt, 1.0), bounds=(0, None), method="highs")
+        assert res.status == 0
+
+
+def test_brute_force_trajectories_never_leave(case):
+    A, B, K, inv, lk = case["A"], case["B"], case["K"], case["inv"], case["lk"]
+    t = lookahead_transform(lk)
+    ti = np.linalg.inv(t)
+    c = 0.5 * lk**2
+    pz = inv.Pz
+    rng = np.random.default_rng(7)
+    e_max = 0.0
+
+    def rhs(z, xi, v, kappa):
+        a = xi[0] * A[0] + xi[1] * A[1]
+        b = xi[0] * B[0] + xi[1] * B[1]
+        k = xi[0] * K[0] + xi[1] * K[1]
+        acl = a + b @ k
+        w = case["e_of"](v) @ np.array([v * kappa, -lk * kappa])
+        return t @ acl @ ti @ z + t @ (w - c * acl[:, 0] * kappa)
+
+    dt = 0.01
+    for _ in range(12):
+        z = rng.standard_normal(4)
+        z /= np.sqrt(z @ pz @ z)                      # start on the boundary
+        for _seg in range(30):
+            xi = rng.dirichlet([0.3, 0.3])
+            v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
+            kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2) * rng.choice(
+                [1.0, rng.uniform()])
+            for _step in range(int(rng.integers(5, 60))):
+                k1 = rhs(z, xi, v, kap)
+                k2 = rhs(z + 0.5 * dt * k1, xi, v, kap)
+                k3 = rhs(z + 0.5 * dt * k2, xi, v, kap)
+                k4 = rhs(z + dt * k3, xi, v, kap)
+                z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                assert z @ pz @ z <= 1.0 + 1e-6
+                e_max = max(e_max, abs(z[0]))
+    assert e_max <= inv.e_y_max_m * (1.0 + 1e-6)
+
+
+def test_recheck_rejects_a_shrunk_ellipsoid(case):
+    args = (case["A"], case["B"], case["K"])
+    kw = dict(gain_index=[0, 1], pairs=[(0, 0), (0, 1), (1, 1)])
+    ok = check_bounded_invariant(*args, case["inv"].Pz, case["inv"].lam, case["dist"],
+                                 case["lk"], case["s"].state_scale, **kw)
+    assert ok <= 1e-9
+    bad = check_bounded_invariant(*args, 4.0 * case["inv"].Pz, case["inv"].lam,
+                                  case["dist"], case["lk"], case["s"].state_scale, **kw)
+    assert bad > 1e-9
