@@ -95,7 +95,39 @@ def main() -> int:
     for name in ("m+1 = 4 (simplex)", "2^m = 8 (reduced box)"):
         red = rows[name]["total_s"]
         print(f"full / {name}: {full / red:.1f}x  (reduced total {red:.3f} s, target <= 0.2 s)")
+    if len(sys.argv) > 1:
+        robust_kinds(lpv, red_dict=json.loads((Path(sys.argv[1]) / "reduction.json").read_text()),
+                     theta=th, s=s)
     return 0
+
+
+def robust_kinds(lpv, red_dict: dict, theta: np.ndarray, s: SynthesisSettings) -> None:
+    """Issue #10: wall time of the robust kinds (synthesis and certificates separately).
+
+    ``synthesis`` = design without the certificates (delay margin, L2 gain); the certificates
+    are timed on the designed gains. Same run, same machine: the ratios are what counts.
+    """
+    from lpvlane.synthesis.design import attach_delay_margin, attach_l2_gain, design
+
+    print("\nrobust kinds (real data)")
+    print(f"{'design':20s} {'synthesis':>10s} {'delay margin':>13s} {'L2 gain':>8s}  margin / gain")
+    times = {}
+    for kind in ("lti-robust", "lqr-scheduled", "lpv-reduced-robust", "lpv-full-robust"):
+        t0 = time.perf_counter()
+        d = design(kind, red_dict, lpv, s, theta, with_alpha_max=False, with_delay_margin=False)
+        t1 = time.perf_counter()
+        dm = attach_delay_margin(d, lpv)
+        t2 = time.perf_counter()
+        lg = attach_l2_gain(d, lpv)
+        t3 = time.perf_counter()
+        times[kind] = t1 - t0
+        cert = dm.get("certified_s")
+        print(f"{kind:20s} {t1 - t0:10.3f} {t2 - t1:13.3f} {t3 - t2:8.3f}  "
+              f"{cert if cert is not None else 'vertex-only'} s (vertices {dm['vertex_steps']}), "
+              f"gamma {None if lg is None else round(lg['gamma'], 2)}")
+    print(f"lpv-full-robust / lpv-reduced-robust synthesis: "
+          f"{times['lpv-full-robust'] / times['lpv-reduced-robust']:.1f}x "
+          f"(reduced {times['lpv-reduced-robust']:.3f} s, target <= 1 s)")
 
 
 if __name__ == "__main__":

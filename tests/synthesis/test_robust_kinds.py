@@ -101,3 +101,22 @@ def test_certified_l2_gain_bounds_frozen_norms(setup):
     assert verify_controller_json(data).certified
     bad = dict(data, l2_gain=dict(data["l2_gain"], gamma=0.5 * fv.max()))
     assert not verify_controller_json(bad).certified
+
+
+def test_pdlf_never_worse_than_common_p(setup):
+    """The PDLF class contains the common P (all P_k equal, dP/dt = 0): its certified gain is
+    at most the common-P one; rate bounds are positive."""
+    from lpvlane.synthesis.pdlf import compare, eta_rate_bounds
+
+    veh, lpv, theta, red = setup
+    d = design("lti-robust", red, lpv, FAST, theta, with_delay_margin=False)
+    t = np.arange(len(theta)) * 0.1
+    norm = red["normalization"]
+    rates = eta_rate_bounds(theta, t, np.zeros(len(theta), int), norm["offset"], norm["scale"],
+                            np.asarray(red["U_s"]))
+    assert np.all(rates > 0)
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    r = compare(A, B, E, d.gains, d.vertices_eta, rates, alpha=d.alpha,
+                lookahead_m=veh.lookahead_m, alpha_hi=2.0, rel_tol=0.2)
+    assert r["common"]["gamma"] is not None and r["pdlf"]["gamma"] is not None
+    assert r["pdlf"]["gamma"] <= r["common"]["gamma"] * (1 + 1e-4)
