@@ -25,11 +25,17 @@ VEHICLE_KEYS = ("mass_kg", "yaw_inertia_kgm2", "lf_m", "lr_m", "lookahead_m")
 N_STATE = 4
 
 
+#: Largest magnitude accepted for a scalar of the certificate (tau, alpha, gamma, margin).
+MAX_SCALAR = 1e6
+
+
 def _number(ctx: str, key: str, value: Any, allow_none: bool = False) -> None:
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ConfigError(f"{ctx}: {key} = {value!r:.60}; allowed: a finite number")
+    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+            or not math.isfinite(value) or abs(value) > MAX_SCALAR):
+        raise ConfigError(f"{ctx}: {key} = {value!r:.60}; allowed: a finite number with "
+                          f"|x| <= {MAX_SCALAR:g}")
 
 
 def _mapping(ctx: str, key: str, value: Any, allow_none: bool = False) -> None:
@@ -93,6 +99,7 @@ def check_controller_dict(data: Any, context: str = "controller") -> dict:
         if (ss <= 0).any():
             raise ConfigError(f"{ctx}: state_scale has entries <= 0; allowed: positive numbers")
     _mapping(ctx, "certificate", data["certificate"])
+    _mapping(ctx, "settings", data.get("settings"), allow_none=True)
     if "margin" in data["certificate"]:
         _number(ctx, "certificate.margin", data["certificate"]["margin"], allow_none=True)
     plant = data.get("plant")
