@@ -64,6 +64,15 @@ class _FMT(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def _m_arg(text: str) -> int | str:
+    """``--m``: an integer 1..5 or ``auto`` (argparse type)."""
+    if text == "auto":
+        return text
+    if text.isdigit() and 1 <= int(text) <= 5:
+        return int(text)
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed an integer 1..5 or 'auto'")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``lpvlane`` parser: one subcommand per entry of :data:`HANDLERS`."""
     parser = argparse.ArgumentParser(
@@ -94,8 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("reduce")
     p.add_argument("theta", help="theta.npz from `lpvlane collect`")
     p.add_argument("--out", default="reduction.json", help="output file (.json)")
-    p.add_argument("--m", type=int, default=3, choices=range(1, 6), metavar="{1..5}",
-                   help="reduced dimension m, an integer in [1, l] with l = 5")
+    p.add_argument("--m", type=_m_arg, default=3, metavar="{1..5,auto}",
+                   help="reduced dimension m, an integer in [1, l] with l = 5, or 'auto': the "
+                        "smallest m whose residual-aware design is certified (table in "
+                        "<out>_m_auto.json)")
     p.add_argument("--v-threshold", type=float, default=None,
                    help="choose the smallest m with v_m >= this instead of --m")
     p.add_argument("--polytope", default="tight-simplex",

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lpvlane.lpv.io import write_reduction
+from lpvlane.errors import ParameterError
+from lpvlane.lpv.io import write_json_atomic, write_reduction
 from lpvlane.lpv.reduction import Reduction, build_reduction
 
 
@@ -101,8 +102,93 @@ def run_reduce(theta_npz_path: str | Path, out_json_path: str | Path | None = No
     return ReduceResult(red, red.summary, summary_text(red.summary), figs)
 
 
+def choose_m_by_certificate(theta: np.ndarray, polytope: str = "tight-simplex",
+                            normalization: str = "minmax", settings=None,
+                            vehicle: str = "bmw_320i", data_file: str | None = None,
+                            m_values: tuple[int, ...] | None = None) -> dict:
+    """``--m auto``: the smallest m whose residual-aware design is feasible.
+
+    For every m (default 1..l) the reduction is built and the reduced design is synthesised
+    over its residual product set (:func:`lpvlane.synthesis.residual.design_robust`, the
+    requested decay rate ``settings.alpha``, gain bound and objective). The table row of m:
+    eta vertices, product vertices, LMIs, compile + solve time, alpha_max, the certified gain
+    (``sqrt(K_p P^-1 K_p')``, at most the gain bound), the certified coverage of the data, or
+    the reason it is infeasible. Returns ``{"table", "chosen_m", "criterion", "settings"}``.
+    """
+    import time
+
+    from lpvlane.errors import CertificateError, InfeasibleError, SolverFailure
+    from lpvlane.synthesis import SynthesisSettings
+    from lpvlane.synthesis.residual import attach_certificates, design_robust
+    from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
+
+    s = settings or SynthesisSettings()
+    lpv = lane_keeping_lpv(load_vehicle(vehicle))
+    l = theta.shape[1]
+    rows, chosen = [], None
+    for m in (m_values or tuple(range(1, l + 1))):
+        t0 = time.perf_counter()
+        row: dict = {"m": m}
+        try:
+            red = build_reduction(theta, m=m, normalization=normalization, polytope=polytope,
+                                  data_file=data_file, full_candidates=False)
+            row["eta_vertices"] = int(red.vertices_eta.shape[0])
+            row["v_m"] = float(red.summary["v_m"][m - 1])
+            d = design_robust(red.summary, lpv, s, theta)
+            attach_certificates(d, red.summary, lpv, theta)
+            ps = d.extra["product_set"]
+            row.update(feasible=bool(d.certified), product_vertices=ps.n_vertices,
+                       lmis=ps.lmi_count, compile_s=d.compile_s, solve_s=d.solve_s,
+                       alpha_max=d.alpha_max,
+                       certified_gain_rad=d.extra["constraints"]["gain_bound_achieved_rad"],
+                       coverage_collected=d.extra.get("coverage_collected"))
+        except (InfeasibleError, CertificateError, SolverFailure, ParameterError) as exc:
+            row.update(feasible=False, reason=str(exc).splitlines()[0][:200])
+        row["wall_s"] = time.perf_counter() - t0
+        rows.append(row)
+        if row["feasible"] and chosen is None:
+            chosen = m
+    return {"table": rows, "chosen_m": chosen,
+            "criterion": f"smallest m whose residual-aware design (product set, eta-scheduled "
+                         f"gains) is certified at alpha = {s.alpha:g} 1/s with gain bound "
+                         f"{s.gain_bound_rad} rad, objective {s.objective}",
+            "settings": s.to_dict()}
+
+
+def m_table_text(sel: dict) -> str:
+    """The ``--m auto`` table as text."""
+    lines = ["", "  choice of m by certificate (" + sel["criterion"] + ")",
+             "  m  eta-vert  prod-vert  LMIs  solve[s]  alpha_max  gain[rad]  coverage",]
+    for r in sel["table"]:
+        if r.get("feasible"):
+            lines.append(f"  {r['m']}  {r['eta_vertices']:8d}  {r['product_vertices']:9d}  "
+                         f"{r['lmis']:4d}  {r['solve_s']:8.3f}  {r['alpha_max'] or 0:9.3g}  "
+                         f"{r['certified_gain_rad']:9.3g}  {100 * r['coverage_collected']:6.1f} %")
+        else:
+            lines.append(f"  {r['m']}  infeasible: {r.get('reason', '')}")
+    lines.append(f"  chosen m = {sel['chosen_m']}")
+    return "\n".join(lines)
+
+
 def cli_reduce(args: argparse.Namespace) -> int:
     """Handler of ``lpvlane reduce`` (see :mod:`lpvlane.cli`)."""
+    if str(args.m) == "auto":
+        theta, _t_s, _meta = load_theta_npz(args.theta)
+        sel = choose_m_by_certificate(theta, args.polytope, args.normalization,
+                                      data_file=str(args.theta))
+        if sel["chosen_m"] is None:
+            print(m_table_text(sel))
+            raise ParameterError("--m auto", "no m", "an m whose residual-aware design is "
+                                 "feasible (relax alpha or the gain bound)")
+        res = run_reduce(args.theta, None, m=sel["chosen_m"], polytope=args.polytope,
+                         normalization=args.normalization, figures=args.figures)
+        res.summary["m_selection"] = sel
+        write_reduction(args.out, res.summary)
+        write_json_atomic(Path(args.out).with_name(Path(args.out).stem + "_m_auto.json"), sel)
+        print(res.text)
+        print(m_table_text(sel))
+        print(f"\nwrote {args.out} (m = {sel['chosen_m']})")
+        return 0
     res = run_reduce(args.theta, args.out, m=args.m, v_threshold=args.v_threshold,
                      polytope=args.polytope, normalization=args.normalization,
                      figures=args.figures)

@@ -62,6 +62,15 @@ def _synthesis_summary(design) -> dict:
     out = {k: getattr(design, k, None) for k in keys}
     out["vertices"] = design.n_vertices
     out["gains"] = np.asarray(design.gains).reshape(-1, 4).tolist()
+    # Residual-aware certificate (#11): certified coverage of the collected data and the
+    # product set it holds on (None when the design has none).
+    ps = design.extra.get("product_set")
+    rres = design.extra.get("residual_report")
+    out["coverage_collected"] = design.extra.get("coverage_collected")
+    out["residual"] = None if ps is None or rres is None else {
+        "certified": rres.certified, "max_eig_phi": rres.max_eig_phi,
+        "n_product_vertices": ps.n_vertices, "lmi_count": ps.lmi_count,
+        "margin_rel": ps.residual.margin_rel}
     return out
 
 
@@ -95,7 +104,9 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
         a, b, e = vertex_models(lane_keeping_lpv(veh), d.vertices_theta)
         summary["gamma_max"] = gamma_max(a, b, e, settings)
     return {"ok": True, "summary": summary, "controller": design_record(d, veh, red, plant),
-            "invariant": d.invariant.as_dict() if d.invariant is not None else None,
+            "invariant": (d.extra["bounded_invariant"].as_dict()
+                          if d.extra.get("bounded_invariant") is not None
+                          else d.invariant.as_dict() if d.invariant is not None else None),
             "wall_s": time.perf_counter() - t0}
 
 
@@ -152,9 +163,15 @@ def _run(run_name, design_name, speed_control, designs, out, veh, tyre, road, st
         return
     res.to_parquet(out / "runs" / f"{run_name}.parquet")
     sims[run_name] = res
-    m = results_runs[run_name] = run_metrics(res)
+    m = results_runs[run_name] = run_metrics(
+        res, controller=out / "controllers" / f"{design_name}.json")  # + certified coverage
     prog.say(f"run {run_name}: e_y rms {m['ey_rms_m']:.3f} m max {m['ey_max_m']:.3f} m, "
-             f"roll max {np.degrees(m['roll_max_rad']):.2f} deg, wall {m['wall_s']:.2f} s")
+             f"roll max {np.degrees(m['roll_max_rad']):.2f} deg, wall {m['wall_s']:.2f} s, "
+             f"certified coverage {100 * m['coverage']:.1f} %")
+    if m["left_certified_set"]:
+        notes.append(f"Run {run_name} leaves the certified set ({m['certified_set']}): "
+                     f"{100 * m['coverage']:.1f} % of its samples are covered by the "
+                     "certificate.")
     log.info("run %s: %s", run_name, m)
 
 
@@ -371,7 +388,16 @@ def _invariant_checks(designs: dict, runs: dict) -> dict:
                  "eyl_sim_max_m": m.get("eyl_max_m"), "ey_sim_max_m": m.get("ey_max_m"),
                  "steer_sim_max_rad": m.get("steer_max_rad")}
         # The ellipsoid is certified only if the PCA-error assumption holds on the data.
-        entry["certified"] = bool(d["summary"].get("gamma_holds"))
+        # Certified for the real vehicle: the bounded-disturbance ellipsoid over the residual
+        # product set (#11); the decay-based bound only if the paper's gamma check holds.
+        entry["certified"] = (inv.get("vertex_set") == "residual product set"
+                              if "lambda" in inv else bool(d["summary"].get("gamma_holds")))
+        entry["kind"] = inv.get("kind", "decay certificate + Cauchy-Schwarz")
+        entry["disturbance_set"] = (inv.get("disturbance") or {}).get("statement")
+        if m.get("ey_max_m"):
+            entry["ey_bound_over_sim"] = inv["e_y_max_m"] / m["ey_max_m"]
+        if "left_certified_set" in m:
+            entry["run_in_certified_set"] = not m["left_certified_set"]
         if m.get("eyl_max_m") is not None:
             entry["within_bounds"] = bool(m["eyl_max_m"] <= inv["e_yL_max_m"]
                                           and m["ey_max_m"] <= inv["e_y_max_m"])

@@ -80,8 +80,11 @@ def cli_simulate(args) -> int:
     print(f"wrote {out} ({len(res)} rows)")
     from lpvlane.experiments.plot import format_metrics, plot_run_files, polytope_warning
 
-    metrics = run_metrics(res)
+    metrics = run_metrics(res, controller=path)
     print(format_metrics(metrics))
+    if metrics["left_certified_set"]:
+        print(f"note: the run leaves the certified set ({metrics['certified_set']}): "
+              f"{100 * metrics['coverage']:.1f} % of its samples are covered by the certificate")
     warn = polytope_warning(path.stem, metrics)
     if warn:
         print(f"warning: {warn}", file=sys.stderr)

@@ -60,8 +60,12 @@ def stiffness_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3) -> dict:
     return out
 
 
-def run_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3) -> dict:
+def run_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3, controller=None) -> dict:
     """Metrics of one run.
+
+    With ``controller`` (controller.json path or mapping) also the certified coverage
+    (``coverage``, ``left_certified_set``, ``certified_set``:
+    :func:`lpvlane.synthesis.residual.run_coverage`).
 
     The curve is where the road curvature magnitude exceeds ``curve_kappa_1pm`` (clothoids
     included); the steady curve is :func:`steady_curve_mask` (arcs, 3 s after their start).
@@ -104,4 +108,11 @@ def run_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3) -> dict:
         "stiffness_fallbacks": int(res.meta.get("stiffness_fallbacks", 0)),
         "stiffness_bound_hits": int(res.meta.get("stiffness_bound_hits", 0)),
         **stiffness_metrics(res, curve_kappa_1pm),
+        **(_coverage(controller, res) if controller is not None else {}),
     }
+
+
+def _coverage(controller, res: SimResult) -> dict:
+    from lpvlane.synthesis.residual import run_coverage  # CERT (#11): certified coverage
+
+    return run_coverage(controller, res)

@@ -85,14 +85,6 @@ def _vehicle_numbers(vehicle: Any) -> dict:
             "lr_m": vehicle.lr_m, "lookahead_m": vehicle.lookahead_m}
 
 
-def _witnesses(theta: np.ndarray, ps: Any) -> list:
-    """The data rows at the extremes of every eta and zeta coordinate (coverage evidence)."""
-    eta, zeta = ps.split(theta)
-    cols = np.hstack([eta, zeta])
-    idx = sorted(set(np.argmin(cols, axis=0).tolist()) | set(np.argmax(cols, axis=0).tolist()))
-    return theta[idx].tolist()
-
-
 def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict | None = None,
                     theta_data: np.ndarray | None = None) -> dict:
     """The controller.json content (schema ``lpvlane.controller/2``) of a Design.
@@ -146,8 +138,13 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
     inv = design.invariant.as_dict() if design.invariant is not None else None
     binv = extra.get("bounded_invariant")
     data_entry = {"n_samples": design.n_samples, "outside_count": design.outside_count}
-    if theta_data is not None and ps is not None:
-        data_entry["witnesses"] = _witnesses(np.atleast_2d(theta_data), ps)
+    if ps is not None:
+        from lpvlane.synthesis.residual import witness_samples
+
+        wit = (witness_samples(ps, np.atleast_2d(theta_data)) if theta_data is not None
+               else extra.get("witnesses"))
+        if wit is not None:
+            data_entry["witnesses"] = np.asarray(wit, float).tolist()
     out = {
         "schema": SCHEMA,
         "design": design.kind,

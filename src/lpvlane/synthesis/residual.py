@@ -583,6 +583,15 @@ def design_product_set(design, reduction: dict | None, theta: np.ndarray,
     return product_set_from_reduction(reduction, theta, margin_rel)
 
 
+def witness_samples(ps: ProductSet, theta: np.ndarray) -> np.ndarray:
+    """The data rows at the extremes of every eta and zeta coordinate: the evidence stored in
+    controller.json (``data.witnesses``) that the certified set covers the data's extent."""
+    eta, zeta = ps.split(theta)
+    cols = np.hstack([eta, zeta])
+    idx = sorted(set(np.argmin(cols, axis=0).tolist()) | set(np.argmax(cols, axis=0).tolist()))
+    return np.atleast_2d(np.asarray(theta, float))[idx]
+
+
 def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray | None, *,
                         margins: tuple[float, ...] = CERTIFY_MARGINS) -> dict:
     """Residual-aware certificate, re-checked constraints and certified coverage of a design.
@@ -627,6 +636,7 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
     if ps is not None and rep is not None and rep.certified and design.certified:
         design.extra["product_set"] = ps
         design.extra["coverage_collected"] = ps.coverage(theta)
+        design.extra["witnesses"] = witness_samples(ps, theta)
     else:
         design.extra.pop("product_set", None)
         if design.vertices_eta is None:
@@ -718,3 +728,27 @@ def design_certified(kind: str, reduction: dict, lpv, settings, theta: np.ndarra
     if invariant and d.certified:
         attach_invariant(d, lpv, theta, km, ay_max_mps2)
     return d
+
+
+def run_coverage(controller, res) -> dict:
+    """Certified coverage of one run: the fraction of its samples whose *plant* theta
+    (``theta_from(vx_mps, cf_axle_nprad, cr_axle_nprad)``, the model the certificate must
+    cover) lies in the controller's certified set (:func:`coverage_of`).
+
+    Returns ``{"coverage": fraction, "left_certified_set": bool, "certified_set": text}``;
+    ``res`` is a :class:`~lpvlane.plant.SimResult` (or a mapping with those columns).
+    """
+    from lpvlane.synthesis.export import read_controller_json
+    from lpvlane.vehicle.lateral import theta_from
+
+    data = read_controller_json(getattr(controller, "data", controller))
+    vx = np.asarray(res["vx_mps"], float)
+    ok = vx > 0
+    th = theta_from(vx[ok], np.asarray(res["cf_axle_nprad"], float)[ok],
+                    np.asarray(res["cr_axle_nprad"], float)[ok])
+    cov = coverage_of(data, th) if th.shape[0] else float("nan")
+    frac = cov * th.shape[0] / max(vx.size, 1) if np.isfinite(cov) else cov
+    kind = ("residual product set" if data.get("residual") else
+            "design point" if data.get("U_s") is None else "eta polytope at zeta = 0")
+    return {"coverage": float(frac), "left_certified_set": bool(not frac >= 1.0),
+            "certified_set": kind}
