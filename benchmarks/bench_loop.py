@@ -25,6 +25,7 @@ import json
 import math
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -101,6 +102,7 @@ def reproduce_times() -> dict:
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba-cache"))
         exe = [sys.executable, "-m", "lpvlane.cli", "reproduce", "--no-progress"]
         for label in ("first_run_s", "warm_run_s"):
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             proc = subprocess.run(exe + ["--out", os.path.join(tmp, label)], env=env,
                                   capture_output=True, text=True)
@@ -108,6 +110,10 @@ def reproduce_times() -> dict:
                 raise RuntimeError(f"lpvlane reproduce exited {proc.returncode}: "
                                    f"{(proc.stderr or proc.stdout).strip()[-500:]}")
             out[label] = time.perf_counter() - t0
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            # CPU of the reproduce process tree (user + system), robust to other jobs' load
+            out[label.replace("_s", "_cpu_s")] = ((r1.ru_utime - r0.ru_utime)
+                                                  + (r1.ru_stime - r0.ru_stime))
     return out
 
 
@@ -142,7 +148,9 @@ def main() -> None:
           f"max |e_y difference| {fig['max_abs_e_y_difference_m']:.1e} m")
     if args.reproduce:
         print(f"  lpvlane reproduce: first run (fresh numba cache) "
-              f"{fig['reproduce_first_run_s']:.1f} s, warm {fig['reproduce_warm_run_s']:.1f} s")
+              f"{fig['reproduce_first_run_s']:.1f} s wall ({fig['reproduce_first_run_cpu_s']:.1f}"
+              f" s CPU), warm {fig['reproduce_warm_run_s']:.1f} s wall "
+              f"({fig['reproduce_warm_run_cpu_s']:.1f} s CPU, all processes)")
 
 
 if __name__ == "__main__":
