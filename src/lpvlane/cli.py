@@ -26,6 +26,8 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
                "PCA reduction of theta and polytope construction"),
     "design": ("lpvlane.experiments.design", "cli_design",
                "LMI synthesis of a controller (lti, lpv-full, lpv-reduced, robust designs, baselines)"),
+    "verify": ("lpvlane.synthesis.export", "cli_verify",
+               "re-verify a controller.json in numpy from the physics alone"),
     "simulate": ("lpvlane.experiments.simulate", "cli_simulate",
                  "closed-loop simulation of a controller.json on a road"),
     "reproduce": ("lpvlane.cli", "cmd_reproduce",
@@ -125,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "the data file named in reduction.json)")
     p.add_argument("--config", default=None,
                    help="TOML config (vehicle, [synthesis], [design]; docs/config.md)")
+
+    p = add("verify")
+    p.add_argument("controller", help="controller.json to re-verify")
 
     p = add("simulate")
     p.add_argument("controller", help="controller.json from `lpvlane design`")

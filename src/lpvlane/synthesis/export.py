@@ -582,3 +582,18 @@ def load_controller(path_or_dict: str | Path | dict, verify: bool = True) -> Onl
         if not rep.certified:
             raise CertificateError(f"controller fails re-verification: {rep.reasons}")
     return OnlineController(data)
+
+
+def cli_verify(args: Any) -> int:
+    """Handler of ``lpvlane verify``: 0 if the file re-verifies, 1 with the reasons if not."""
+    rep = verify_controller_json(args.controller)
+    cov = getattr(rep, "coverage_collected", None)
+    print(f"{args.controller}: max eig Phi {rep.max_eig_phi:.4g}"
+          + (f", product set {rep.residual_max_eig_phi:.4g}"  # type: ignore[attr-defined]
+             if hasattr(rep, "residual_max_eig_phi") else "")
+          + (f", certified coverage of the collected data {100 * cov:.1f} %"
+             if cov is not None else "")
+          + f": certified = {rep.certified}")
+    for r in rep.reasons:
+        print(f"  fails: {r}")
+    return 0 if rep.certified else 1
