@@ -143,3 +143,16 @@ def test_reduce_rejects_degenerate_data(case, match):
     if case not in ("l4",):
         with pytest.raises(ParameterError):
             build_reduction(th, m=3, full_candidates=False)
+
+
+def test_cli_verify_exit_codes(setup, tmp_path, capsys):
+    from lpvlane.cli import main
+
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(setup["data"]))
+    assert main(["verify", str(good)]) == 0
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_forge(setup["data"], "shrunk_residual_box")))
+    assert main(["verify", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "residual box is smaller" in out and "certified = False" in out
