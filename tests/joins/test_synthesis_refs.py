@@ -126,3 +126,53 @@ def test_lti_point_is_50_kmh_at_the_mean_stiffness(j_tight, j_theta):
     cf, cr = j_theta[:, 1].mean(), j_theta[:, 3].mean()
     np.testing.assert_allclose(lti_point(rd, j_theta), [v, cf, cf / v, cr, cr / v], rtol=1e-12)
     np.testing.assert_allclose(rd["theta_mean"], j_theta.mean(axis=0), rtol=1e-12)
+
+
+def _hinf_norm(acl, bw, c, du):
+    """||c (sI - acl)^-1 bw + du||_inf by python-control (padded square) and a sweep."""
+    nw, nz = bw.shape[1], c.shape[0]
+    m = max(nw, nz)
+    bb, cc, dd = np.zeros((4, m)), np.zeros((m, 4)), np.zeros((m, m))
+    bb[:, :nw], cc[:nz], dd[:nz, :nw] = bw, c, du
+    norm = control.norm(control.ss(acl, bb, cc, dd), "inf", method="scipy")
+    sweep = max(np.linalg.svd(c @ np.linalg.solve(1j * w * np.eye(4) - acl, bw) + du,
+                              compute_uv=False)[0] for w in np.logspace(-3, 3, 300))
+    assert sweep <= norm * (1 + 1e-3)
+    return norm
+
+
+def test_certified_l2_gain_bounds_independent_frozen_norms(j_tight, j_lpv, j_vehicle):
+    """hinf.certified_l2_gain on the design's vertex models and gains is >= the H-inf norm of
+    every frozen closed loop in the polytope, each computed here from the lane model."""
+    hinf = pytest.importorskip("lpvlane.synthesis.hinf")
+    red, rd, d, ctrl = j_tight
+    lk = j_vehicle.lookahead_m
+    a, b, e = j_lpv.evaluate(d.vertices_theta)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        l2 = hinf.certified_l2_gain(a, b, e, d.gains, alpha=d.alpha, lookahead_m=lk)
+    assert l2 is not None and l2.recheck_max_eig < 0
+    sy, _, sd = hinf.DEFAULT_OUTPUT_SCALE
+    rng = np.random.default_rng(2)
+    nv = len(d.gains)
+    points = [np.eye(nv)[p] for p in range(nv)] + [rng.dirichlet(np.ones(nv)) for _ in range(6)]
+    worst = 0.0
+    for xi in points:
+        th = xi @ d.vertices_theta
+        ai, bi, ei = j_lpv.evaluate(th)
+        k = np.einsum("p,pij->ij", xi, d.gains)
+        # road yaw-rate demand w = V kappa, e_psiL - e_psi = -kappa L = -(L / V) w
+        bw = ei @ np.array([[1.0], [-lk / th[0]]])
+        np.testing.assert_allclose(bw[:, 0], [-lk, -th[0], -1.0, 0.0], rtol=1e-12, atol=1e-12)
+        c = np.vstack([np.array([[1.0, 0.0, -lk, 0.0]]) / sy, k / sd])
+        worst = max(worst, _hinf_norm(ai + bi @ k, bw, c, np.zeros((2, 1))))
+    assert worst <= l2.gamma * (1 + 1e-6), (worst, l2.gamma)
+    assert worst >= 0.05 * l2.gamma, (worst, l2.gamma)  # a bound of this channel, not of another
+    # the module's own frozen norms agree with the independent ones at the vertices
+    own = hinf.frozen_hinf_norms(a, b, e, d.gains, lk)
+    for p in range(nv):
+        ai, bi, ei = a[p], b[p], e[p]
+        bw = ei @ np.array([[1.0], [-lk / d.vertices_theta[p, 0]]])
+        c = np.vstack([np.array([[1.0, 0.0, -lk, 0.0]]) / sy, d.gains[p] / sd])
+        assert own[p] == pytest.approx(_hinf_norm(ai + bi @ d.gains[p], bw, c, np.zeros((2, 1))),
+                                       rel=1e-4)
