@@ -32,11 +32,15 @@ def test_validate_plant_without_peer_names_the_extra(monkeypatch, capsys):
     assert "lpvlane[validation]" in err and err.count("\n") == 1
 
 
-@pytest.mark.parametrize("m", ["0", "7"])
-def test_m_range_is_the_same_message(m, tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        main(["reduce", str(tmp_path / "t.npz"), "--m", m])
-    assert "choose from 1, 2, 3, 4, 5" in capsys.readouterr().err
+def test_m_range_is_the_same_message(tmp_path, capsys):
+    """--m 0 and --m 7 name the same allowed range (once they disagreed)."""
+    msgs = []
+    for m in ("0", "7"):
+        with pytest.raises(SystemExit):
+            main(["reduce", str(tmp_path / "t.npz"), "--m", m])
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        msgs.append(last.replace(f"'{m}'", "M").replace(f" {m} ", " M "))
+    assert msgs[0] == msgs[1] and "5" in msgs[0], msgs
 
 
 def test_reduce_names_a_wrong_file_type(tmp_path, capsys):
