@@ -64,3 +64,11 @@ def test_heartbeat_speaks_after_silence():
     time.sleep(1.5)
     beat.close()
     assert "still working: design lpv-full" in buf.getvalue()
+
+
+def test_readme_lists_every_command():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    missing = [c for c in cli.HANDLERS if f"lpvlane {c}" not in readme]
+    assert not missing, f"README's pipeline does not show {missing}"
