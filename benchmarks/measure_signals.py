@@ -2,7 +2,13 @@
 
 Usage (after ``lpvlane reproduce --out OUT``)::
 
-    python benchmarks/measure_signals.py OUT [--design lpv_reduced] [--json FILE]
+    python benchmarks/measure_signals.py OUT [--design lpv_reduced] [--engine python] [--json FILE]
+
+or, on a suite evaluated with ``scheduling = ["estimated", "true"]`` and
+``feedforward = [true, false]`` added to every ``[[matrix]]`` of the standard suite (scenario
+names then carry ``-estimated-True-`` etc.)::
+
+    python benchmarks/measure_signals.py --suite DIR
 
 Scenarios: the interchange (roll-limited speed control, cruise 80 km/h) and single curves at
 constant speed (30-130 km/h, R 40-1000 m, :func:`lpvlane.road.presets.arc`). For each it runs
@@ -81,14 +87,59 @@ def _run(veh, tyre, road, ctrl, st, speed_control, cruise, engine="auto"):
     return m
 
 
+def suite_summary(folder: Path) -> dict:
+    """Estimated vs true scheduling, stiffness error and spin-outs from a suite's rows."""
+    import re
+
+    from lpvlane.experiments.suite_run import read_rows
+
+    df = read_rows(folder)
+    pat = re.compile(r"-(estimated|true)-(True|False)-")
+    df = df.assign(base=[pat.sub("-", s) for s in df["scenario"]])
+    out: dict = {}
+    for ctrl, g in df.groupby("controller"):
+        res: dict = {}
+        for ff in (True, False):
+            gf = g[g["feedforward"] == ff]
+            est = gf[gf["scheduling"] == "estimated"].set_index("base")
+            tru = gf[gf["scheduling"] == "true"].set_index("base")
+            both = est.index.intersection(tru.index)
+            ratio = est.loc[both, "ey_rms_m"] / tru.loc[both, "ey_rms_m"]
+            curve = est.loc[both, ["cf_est_curve_rms_rel", "cr_est_curve_rms_rel"]].max(axis=1)
+            res[f"ff={ff}"] = {
+                "scenarios": int(len(both)),
+                "within_10pct": float((ratio <= 1.10).mean()) if len(both) else float("nan"),
+                "ratio_median": float(ratio.median()), "ratio_max": float(ratio.max()),
+                "worst": str(ratio.idxmax()) if len(both) else "",
+                "stiffness_curve_rms_within_15pct": float((curve.dropna() <= 0.15).mean()),
+                "stiffness_curve_rms_median": float(curve.median()),
+                "stiffness_curve_rms_max": float(curve.max()),
+                "worst_stiffness": str(curve.idxmax()) if curve.notna().any() else "",
+                "spun_out": [f"{b} ({r})" for b, r, sp in zip(gf["base"], gf["scheduling"],
+                                                              gf["spun_out"]) if sp],
+            }
+        out[str(ctrl)] = res
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folder", type=Path, help="a reproduce output folder (controllers/*.json)")
+    ap.add_argument("folder", type=Path, nargs="?",
+                    help="a reproduce output folder (controllers/*.json)")
+    ap.add_argument("--suite", type=Path, default=None, help="an evaluated suite folder")
     ap.add_argument("--design", default="lpv_reduced")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--only", default=None, help="comma list of variants")
     ap.add_argument("--engine", default="auto", choices=("auto", "compiled", "python"))
     args = ap.parse_args(argv)
+    if args.suite is not None:
+        summary = suite_summary(args.suite)
+        print(json.dumps(summary, indent=1))
+        if args.json:
+            args.json.write_text(json.dumps(summary, indent=1))
+        return 0
+    if args.folder is None:
+        ap.error("give a reproduce folder or --suite DIR")
     veh = load_vehicle()
     tyre = load_tyre(veh.tyre)
     ctrl = lateral_controller(args.folder / "controllers" / f"{args.design}.json",

@@ -43,14 +43,17 @@ on.
 
 Tuning (defaults)
 -----------------
-* ``filter_tau_s = 0.05`` s per stage: removes the 100 Hz step noise of ``r'`` while keeping the
-  curve entry (1-3 s) in band.
+* ``filter_tau_s = 0.15`` s per stage: keeps the curve entry (1-3 s) in band while a gyro
+  noise of 0.002 rad/s does not bias regression 1 through ``r'`` (errors in the regressor):
+  on R 150 m with camera noise 0.02 m and gyro noise 0.002 rad/s the curve RMS error is 9 %
+  (21 % with 0.05 s and sigma_vy 0.02 m/s), noise-free 2-3 % either way.
 * ``ay_min_mps2 = 0.5``: below 0.05 g the slip angles (< 0.005 rad) are of the order of the
   model error; ``ay_max_mps2 = 6``: the secant stiffness drops by > 10 % above ~0.6 g.
 * ``sigma_model_rad = 3e-4``: std of the error of regression 1 (lumping of the four wheels,
   relaxation, the secant/tangent difference at moderate a_y).
-* ``sigma_vy_mps = 0.02``: std of the camera-derived ``v_y``; regression 2 gets
-  ``sigma_model^2 + (sigma_vy / V_x)^2``.
+* ``sigma_vy_mps = 0.1``: std of the camera-derived ``v_y`` (with camera noise); regression 2
+  gets ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. From a nominal 25-30 % off,
+  a curve brings the estimate to 6-11 % RMS (5-9 % with 0.02 m/s, which camera noise breaks).
 * ``initial_std_rel = 0.3``: prior std of ``g`` (30 % of nominal); the covariance never grows
   above it.
 * ``random_walk_rel = 0.05`` 1/sqrt(s): how fast the stiffness may change (load, temperature);
@@ -130,12 +133,12 @@ class StiffnessSettings:
 
     cf_nominal_nprad: float | None = None
     cr_nominal_nprad: float | None = None
-    filter_tau_s: float = 0.05
+    filter_tau_s: float = 0.15
     ay_min_mps2: float = 0.5
     ay_max_mps2: float = 6.0
     speed_min_mps: float = 5.0
     sigma_model_rad: float = 3e-4
-    sigma_vy_mps: float = 0.02
+    sigma_vy_mps: float = 0.1
     sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
     vy_max_curvature_1pm: float = 0.014
