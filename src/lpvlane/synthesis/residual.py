@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lpvlane.errors import ParameterError
+from lpvlane.errors import ParameterError, SolverFailure
 from lpvlane.lpv.normalization import Normalization, as_data_matrix
 from lpvlane.lpv.polytope import Box, Simplex, polytope_from_vertices
 from lpvlane.validation import check_range
@@ -499,7 +499,7 @@ def synthesize_product(ps: ProductSet, lpv, settings, kind: str = "lpv-reduced-r
                 warnings.simplefilter("ignore")
                 try:
                     o = feas.solve(a, s.gamma, search)
-                except Exception:  # noqa: BLE001 - a failed solve is "not shown feasible"
+                except SolverFailure:  # every solver failed: "not shown feasible"; a bug raises
                     return False
             return o.has_values and _product_outcome(ps, A, B, o, a, s.gamma, s)[3].certified
 
