@@ -288,6 +288,8 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
         t_sim += time.perf_counter() - t0
         for name, fut in pending.items():
             t0 = time.perf_counter()
+            if not fut.done():  # say what the silence is (the heartbeat repeats it)
+                prog.say(f"waiting for design {DESIGNS[name]} (second process) ...")
             designs[name] = fut.result()
             _write_design(name, designs[name], out)
             t_design += time.perf_counter() - t0
