@@ -291,6 +291,8 @@ class BoundedInvariant:
     def as_dict(self) -> dict:
         d = self.disturbance
         return {"kind": "bounded-disturbance LMI, min |e_y| extent", "level": 1.0,
+                "loop": "state feedback delta = K(eta) x on the lane-keeping model, without "
+                        "curvature feed-forward (a feed-forward changes the disturbance)",
                 "coordinates": "z = [e_yL - L e_psi + (L^2/2) kappa, de_y, e_psi, r]",
                 "Pz": self.Pz.tolist(), "lambda": self.lam, "e_y_max_m": self.e_y_max_m,
                 "e_yL_max_m": self.e_yL_max_m, "e_psi_max_rad": self.e_psi_max_rad,
