@@ -20,7 +20,8 @@ import numpy as np
 
 from lpvlane.control.lateral import lateral_controller
 from lpvlane.atomic import atomic_write_json, sha256_obj
-from lpvlane.errors import CertificateError, InfeasibleError, SimulationError
+from lpvlane.errors import (CertificateError, InfeasibleError, ParameterError,
+                            SimulationError)
 from lpvlane.experiments.collect import collect, write_theta
 from lpvlane.experiments.common import Progress, versions
 from lpvlane.experiments.config import ReproduceSettings, settings_dict
@@ -202,7 +203,10 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
         A design has no solution with the common synthesis settings (nothing is swapped in).
     """
     out_final = Path(out_dir)
-    get_road(settings.road)  # a bad road name fails before the collection
+    try:
+        get_road(settings.road)  # a bad road name fails before the collection
+    except ParameterError as exc:
+        raise ParameterError("road", settings.road, exc.allowed, "reproduce settings") from None
     with OutputFolder(out_final, "reproduce", inputs=reproduce_inputs(settings)) as folder:
         results = _reproduce_into(settings, folder.staging, progress or Progress(False))
         if finish is not None:
