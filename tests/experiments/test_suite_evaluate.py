@@ -23,7 +23,7 @@ SUITE = """
 name = "tiny"
 [design]
 collect = { n_roads = 1, road_length_m = 1000.0 }
-reduce = { m = 2, polytope = "box" }
+reduce = { m = 1, polytope = "box" }  # 2 vertices: quick designs
 [loop]
 max_duration_s = 60
 [defaults]
