@@ -156,3 +156,15 @@ def test_cli_verify_exit_codes(setup, tmp_path, capsys):
     assert main(["verify", str(bad)]) == 1
     out = capsys.readouterr().out
     assert "residual box is smaller" in out and "certified = False" in out
+
+
+def test_m_auto_table_row(setup):
+    from lpvlane.experiments.reduce import choose_m_by_certificate, m_table_text
+
+    sel = choose_m_by_certificate(setup["theta"], m_values=(3,))
+    row = sel["table"][0]
+    assert row["feasible"] and sel["chosen_m"] == 3
+    assert row["eta_vertices"] == 4 and row["product_vertices"] == 16 and row["lmis"] == 40
+    assert row["coverage_collected"] == 1.0 and row["alpha_max"] >= 0.5
+    assert row["certified_gain_rad"] <= 0.5 * (1 + 1e-6)
+    assert "chosen m = 3" in m_table_text(sel)
