@@ -206,11 +206,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from lpvlane.experiments.common import Progress
-    from lpvlane.experiments.config import load_settings, quick
+    from lpvlane.experiments.config import load_settings, paper_settings, quick
     from lpvlane.experiments.reproduce import reproduce
     from lpvlane.report.build import build_report
 
-    st = load_settings(args.config)
+    st = load_settings(args.config, base=paper_settings())
     if args.quick:
         st = quick(st)
     prog = _HeartbeatProgress(not args.no_progress)

@@ -22,7 +22,7 @@ from pathlib import Path
 from lpvlane.atomic import atomic_write_json
 from lpvlane.control.lateral import lateral_controller
 from lpvlane.errors import ConfigError, InfeasibleError, SimulationError
-from lpvlane.experiments.config import load_settings
+from lpvlane.experiments.config import load_settings, paper_settings
 from lpvlane.road.presets import get_road
 from lpvlane.sim.closed_loop import simulate
 from lpvlane.sim.metrics import run_metrics
@@ -56,7 +56,7 @@ def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT
     red_json, theta = src / "reduction.json", src / "theta.npz"
     # one complete, unchanged reproduce run (manifest checked), never a killed or stale one
     require_complete(src, command="reproduce")
-    st = load_settings(config)
+    st = load_settings(config, base=paper_settings())
     veh = load_vehicle(st.vehicle)
     tyre = load_tyre(veh.tyre)
     road = get_road(st.road)

@@ -283,8 +283,29 @@ def _override(obj: Any, data: Any, path: str, file: str) -> Any:
         raise ConfigError(f"{file}: {where}: {type(exc).__name__}: {exc}") from None
 
 
-def load_settings(path: str | Path | None = None) -> ExperimentSettings:
+#: Loop settings of the paper's experiment (``lpvlane reproduce``, ``lpvlane campaign``): the
+#: paper scheduled on the true stiffness (CarSim's) and used pure state feedback, so the
+#: reproduction does too; every other command defaults to what a car has (estimated stiffness,
+#: curvature feed-forward, IMU lateral acceleration in the lane estimator). A config file
+#: overrides single keys of this base like any other default.
+PAPER_LOOP_CHANGES: dict[str, Any] = {"scheduling": "true", "feedforward": False}
+
+
+def paper_settings() -> ExperimentSettings:
+    """The built-in defaults of the paper's experiment (see :data:`PAPER_LOOP_CHANGES`)."""
+    base = ExperimentSettings()
+    loop = dataclasses.replace(
+        base.loop, estimator=dataclasses.replace(base.loop.estimator,
+                                                 use_lateral_acceleration=False),
+        **PAPER_LOOP_CHANGES)
+    return dataclasses.replace(base, loop=loop)
+
+
+def load_settings(path: str | Path | None = None,
+                  base: ExperimentSettings | None = None) -> ExperimentSettings:
     """Default settings, overridden by the TOML file at ``path`` (tables = nested settings).
+
+    ``base`` replaces the built-in defaults (e.g. :func:`paper_settings` for ``reproduce``).
 
     Example::
 
@@ -303,7 +324,7 @@ def load_settings(path: str | Path | None = None) -> ExperimentSettings:
     ConfigError
         One line naming the file, the key, the value and what is allowed.
     """
-    base = ExperimentSettings()
+    base = ExperimentSettings() if base is None else base
     if path is None:
         return base
     p = Path(path)

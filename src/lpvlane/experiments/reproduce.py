@@ -35,8 +35,12 @@ from lpvlane.vehicle.tyre import load_tyre
 
 DESIGNS = {"lti": "lti", "lpv_reduced": "lpv-reduced", "lpv_full": "lpv-full"}
 #: (run name, design, speed control) of the interchange runs.
-RUNS = (("lti", "lti", True), ("lpv_reduced", "lpv_reduced", True),
-        ("lpv_full", "lpv_full", True), ("lti_no_speed_control", "lti", False))
+#: The fourth entry overrides loop settings of that run only: ``lpv_reduced_estimated`` is the
+#: paper's LPV-reduced controller scheduled on the online stiffness estimate (what a car has)
+#: instead of the plant's true stiffness, so the report shows both (issue #12).
+RUNS = (("lti", "lti", True, {}), ("lpv_reduced", "lpv_reduced", True, {}),
+        ("lpv_reduced_estimated", "lpv_reduced", True, {"scheduling": "estimated"}),
+        ("lpv_full", "lpv_full", True, {}), ("lti_no_speed_control", "lti", False, {}))
 PAPER = {"ey_reduction_pct_claimed": 30, "box_vertices_full": 32, "box_vertices_reduced": 8,
          "simplex_candidates_full": 906192, "simplex_candidates_reduced": 5,
          "lti_design_speed_kph": 50, "curve_radius_m": 80, "plant": "CarSim"}
@@ -144,15 +148,15 @@ def _record_design(name, job, synthesis, notes, prog, log) -> None:
     log.info("design %s: %s", DESIGNS[name], synthesis[name])
 
 
-def _run(run_name, design_name, speed_control, designs, out, veh, tyre, road, st,
-         results_runs, sims, notes, prog, log) -> None:
+def _run(run_name, design_name, speed_control, loop_changes, designs, out, veh, tyre, road,
+         st, results_runs, sims, notes, prog, log) -> None:
     """One interchange run of a designed controller; metrics and parquet into ``out``."""
     if not designs[design_name]["ok"]:
         results_runs[run_name] = {"skipped": f"design {design_name} not available"}
         return
     ctrl = lateral_controller(out / "controllers" / f"{design_name}.json", veh.steer_max_rad)
     cruise = st.cruise_speed_kph / 3.6
-    loop = dataclasses.replace(st.loop, speed_control=speed_control)
+    loop = dataclasses.replace(st.loop, speed_control=speed_control, **loop_changes)
     try:
         res = simulate(veh, tyre, road, ctrl, loop, cruise_speed_mps=cruise, name=run_name)
     except SimulationError as exc:
@@ -285,10 +289,10 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             _record_design(name, designs[name], synthesis, notes, prog, log)
             _fail_if_infeasible(designs)
         t0 = time.perf_counter()
-        for run_name, design_name, speed_control in RUNS:
+        for run_name, design_name, speed_control, changes in RUNS:
             if design_name in designs:
-                _run(run_name, design_name, speed_control, designs, out, veh, tyre, road, st,
-                     results_runs, sims, notes, prog, log)
+                _run(run_name, design_name, speed_control, changes, designs, out, veh, tyre,
+                     road, st, results_runs, sims, notes, prog, log)
         t_sim += time.perf_counter() - t0
         for name, fut in pending.items():
             t0 = time.perf_counter()
@@ -300,10 +304,10 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             _record_design(name, designs[name], synthesis, notes, prog, log)
             _fail_if_infeasible(designs)
             t0 = time.perf_counter()
-            for run_name, design_name, speed_control in RUNS:
+            for run_name, design_name, speed_control, changes in RUNS:
                 if design_name == name:
-                    _run(run_name, design_name, speed_control, designs, out, veh, tyre, road,
-                         st, results_runs, sims, notes, prog, log)
+                    _run(run_name, design_name, speed_control, changes, designs, out, veh,
+                         tyre, road, st, results_runs, sims, notes, prog, log)
             t_sim += time.perf_counter() - t0
         finished = True
     finally:
@@ -314,7 +318,7 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             pool.shutdown(wait=finished, cancel_futures=True)
     timings["design_s"] = t_design  # main-process time spent designing or waiting for a design
     timings["simulate_s"] = t_sim
-    results_runs = {name: results_runs[name] for name, _, _ in RUNS if name in results_runs}
+    results_runs = {name: results_runs[name] for name, *_ in RUNS if name in results_runs}
 
     comparison = _comparison(results_runs)
     invariant = _invariant_checks(designs, results_runs)

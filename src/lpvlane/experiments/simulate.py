@@ -90,4 +90,9 @@ def cli_simulate(args) -> int:
         print(f"warning: {warn}", file=sys.stderr)
     if figures is not None:
         print(f"wrote {plot_run_files([str(out)], figures)}")
+    if res.meta.get("stop_reason") == "lane_bound":
+        # The car left the road: a result worth keeping (written above), never a success.
+        print(f"run stopped: |e_y| exceeded the lane bound "
+              f"({loop.lane_bound_m:g} m, loop.lane_bound_m)", file=sys.stderr)
+        status = 1
     return status
