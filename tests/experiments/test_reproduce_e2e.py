@@ -22,7 +22,11 @@ def out(tmp_path_factory):
 
 def test_results_contract(out):
     r = json.loads((out / "results.json").read_text())
-    assert set(r["runs"]) == {"lti", "lpv_reduced", "lpv_full", "lti_no_speed_control"}
+    assert set(r["runs"]) == {"lti", "lpv_reduced", "lpv_reduced_estimated", "lpv_full",
+                              "lti_no_speed_control"}
+    # the paper's mode: true stiffness, pure state feedback; the extra run uses the estimate
+    loop = r["settings"]["loop"]
+    assert loop["scheduling"] == "true" and loop["feedforward"] is False
     for name, m in r["runs"].items():
         for k in M_KEYS:
             assert k in m, (name, k)
@@ -44,7 +48,8 @@ def test_results_contract(out):
 def test_artefacts(out):
     for d in ("lti", "lpv_reduced", "lpv_full"):
         assert (out / "controllers" / f"{d}.json").exists()
-    for run in ("lti", "lpv_reduced", "lpv_full", "lti_no_speed_control"):
+    for run in ("lti", "lpv_reduced", "lpv_reduced_estimated", "lpv_full",
+                "lti_no_speed_control"):
         assert (out / "runs" / f"{run}.parquet").exists()
     figs = {p.name for p in (out / "figures").glob("*.png")}
     for f in ("vm.png", "theta_reconstruction.png", "eta_polytope.png", "trajectories.png",
