@@ -165,7 +165,8 @@ def optimise_gains(A, B, E, K0, *, dt_s: float = 0.01, actuator_tau_s: float = 0
                    lookahead_m: float = 10.0, design_delay_s: float = 0.15,
                    perf_delays_s=(0.0, 0.1), check_delays_s=(0.0, 0.05, 0.1),
                    decay_min_per_s: float = 0.3, steer_weight: float = 1.0,
-                   points: tuple | None = None, maxiter: int = 60) -> StructuredResult:
+                   points: tuple | None = None, maxiter: int = 60,
+                   anchor_weight: float = 0.0) -> StructuredResult:
     """Direct optimisation of the vertex gains (see the module docstring).
 
     Parameters
@@ -178,6 +179,8 @@ def optimise_gains(A, B, E, K0, *, dt_s: float = 0.01, actuator_tau_s: float = 0
     steer_weight : factor on the steering channel of z.
     points : optional ``(xi (M, N), A, B, E)`` interior data points: their exact models with the
         interpolated gains ``sum_p xi_p K_p`` add to the cost.
+    anchor_weight : > 0 adds ``anchor_weight |(K - K0) / s|^2`` (s: typical gain sizes) to the
+        log cost: the smallest change of the warm start that meets the constraints.
     """
     t0 = time.perf_counter()
     A = np.asarray(A, float)
@@ -221,7 +224,8 @@ def optimise_gains(A, B, E, K0, *, dt_s: float = 0.01, actuator_tau_s: float = 0
     c_start = cost(z0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = minimize(lambda z: np.log(cost(z)), z0, method="SLSQP",
+        res = minimize(lambda z: np.log(cost(z)) + anchor_weight * float(np.sum((z - z0) ** 2)),
+                       z0, method="SLSQP",
                        constraints=[{"type": "ineq", "fun": cons}],
                        options={"maxiter": maxiter, "ftol": 1e-6})
     z = res.x
