@@ -351,10 +351,12 @@ def simulate(
             ro = plant.step(steer, fx, dt)
     except LpvlaneError as exc:  # the plant's SimulationError, or a controller/sensor error
         t_fail = exc.time_s if isinstance(exc, SimulationError) else k * dt
-        extra = _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note)
+        extra = _estimation_meta(st, stiff, ff.singular if ff is not None else 0, ff_saturations,
+                                 tau_a, cf_nom, cr_nom, engine_note)
         result = _finish(rows, name, lateral, st, "error: " + str(exc), wall0, half_free, extra)
         raise SimulationError(f"run '{name}' stopped: {exc}", t_fail, result) from exc
-    extra = _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note)
+    extra = _estimation_meta(st, stiff, ff.singular if ff is not None else 0, ff_saturations,
+                             tau_a, cf_nom, cr_nom, engine_note)
     return _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra)
 
 
@@ -366,7 +368,9 @@ def assumed_latency_s(st: ClosedLoopSettings) -> float:
     return float(st.camera.latency_s if st.assumed_latency_s is None else st.assumed_latency_s)
 
 
-def _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engine_note) -> dict:
+def _estimation_meta(st, stiff, ff_singular, ff_saturations, tau_a, cf_nom, cr_nom,
+                     engine_note) -> dict:
+    """Meta entries of the estimators and the feed-forward (the same in both loops)."""
     note = {"engine_note": engine_note} if engine_note else {}
     return {
         "scheduling": st.scheduling,
@@ -377,16 +381,15 @@ def _estimation_meta(st, stiff, ff, ff_saturations, tau_a, cf_nom, cr_nom, engin
         "stiffness_updates": stiff.updates,
         "stiffness_fallbacks": stiff.fallbacks,
         "stiffness_bound_hits": stiff.bound_hits,
-        "feedforward_singular": ff.singular if ff is not None else 0,
-        "steer_ff_saturations": ff_saturations,
+        "feedforward_singular": int(ff_singular),
+        "steer_ff_saturations": int(ff_saturations),
         **note,
     }
 
 
-def _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra) -> SimResult:
-    data = np.asarray(rows, float).reshape(len(rows), len(LOG_COLUMNS))
-    cols = {k: data[:, i].copy() for i, k in enumerate(LOG_COLUMNS)}
-    meta = {
+def run_meta(name, lateral, st, stop_reason, wall0, half_free, extra, engine) -> dict:
+    """The meta dict of a closed-loop result (one definition for the Python and compiled loops)."""
+    return {
         "name": name,
         "design": lateral.design,
         "stop_reason": stop_reason,
@@ -397,6 +400,12 @@ def _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra) -> Si
         "speed_control": st.speed_control,
         "lane_free_half_width_m": half_free,
         **extra,
-        "engine": "python",
+        "engine": engine,
     }
-    return SimResult(cols, meta)
+
+
+def _finish(rows, name, lateral, st, stop_reason, wall0, half_free, extra) -> SimResult:
+    data = np.asarray(rows, float).reshape(len(rows), len(LOG_COLUMNS))
+    cols = {k: data[:, i].copy() for i, k in enumerate(LOG_COLUMNS)}
+    return SimResult(cols, run_meta(name, lateral, st, stop_reason, wall0, half_free, extra,
+                                    "python"))

@@ -126,7 +126,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     SimulationError
         As the Python loop; ``exc.result`` holds the log up to the failure.
     """
-    from lpvlane.sim.closed_loop import LOG_COLUMNS, assumed_latency_s
+    from lpvlane.sim.closed_loop import LOG_COLUMNS, _estimation_meta, assumed_latency_s
 
     reason = unsupported_reason(road, lateral, settings)
     if reason is not None:
@@ -252,18 +252,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     lateral.last_xi = xi.copy() if wi[LK.I_HAS_XI] else None
     plant._t = float(ws[LK.W_TPLANT])
     rows = log[:, : int(wi[LK.I_ROW])]
-    extra = {
-        "scheduling": st.scheduling,
-        "feedforward": st.feedforward,
-        "assumed_latency_s": tau_a,
-        "camera_latency_s": st.camera.latency_s,
-        "stiffness_nominal_nprad": [cf_nom, cr_nom],
-        "stiffness_updates": stiff.updates,
-        "stiffness_fallbacks": stiff.fallbacks,
-        "stiffness_bound_hits": stiff.bound_hits,
-        "feedforward_singular": int(wi[LK.I_FF_SINGULAR]),
-        "steer_ff_saturations": int(wi[LK.I_FF_SAT]),
-    }
+    extra = _estimation_meta(st, stiff, wi[LK.I_FF_SINGULAR], wi[LK.I_FF_SAT], tau_a,
+                             cf_nom, cr_nom, None)
     stop = {LK.R_ROAD_END: "road_end", LK.R_MAX_DURATION: "max_duration",
             LK.R_LANE_BOUND: "lane_bound"}
     if code in stop:
@@ -298,19 +288,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
 
 def _result(rows, columns, name, lateral, st, stop_reason, wall0, half_free,
             extra) -> SimResult:
-    cols = {c: rows[i].copy() for i, c in enumerate(columns)}
-    meta = {
-        "name": name,
-        "design": lateral.design,
-        "stop_reason": stop_reason,
-        "wall_s": time.perf_counter() - wall0,
-        "samples_outside_polytope": lateral.stats.samples_outside_polytope,
-        "steer_saturations": lateral.stats.steer_saturations,
-        "control_steps": lateral.stats.steps,
-        "speed_control": st.speed_control,
-        "lane_free_half_width_m": half_free,
-        **extra,
-        "engine": "compiled",
-    }
-    return SimResult(cols, meta)
+    from lpvlane.sim.closed_loop import run_meta
 
+    cols = {c: rows[i].copy() for i, c in enumerate(columns)}
+    return SimResult(cols, run_meta(name, lateral, st, stop_reason, wall0, half_free, extra,
+                                    "compiled"))

@@ -19,7 +19,6 @@ a certified delay margin (:mod:`lpvlane.synthesis.delay`) in ``Design.extra["del
 
 from __future__ import annotations
 
-import warnings
 
 import cvxpy as cp
 import numpy as np
@@ -27,6 +26,7 @@ import numpy as np
 from lpvlane.errors import InfeasibleError
 from lpvlane.synthesis.certificate import certify
 from lpvlane.vehicle.lateral import AffineLPV, theta_from
+from lpvlane.synthesis.lmi import solve_first
 
 #: Speeds of the lqr-scheduled design when no data are given [m/s] (30 and 130 km/h).
 LQR_SPEEDS_DEFAULT_MPS: tuple[float, float] = (30.0 / 3.6, 130.0 / 3.6)
@@ -84,13 +84,7 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
 
     def solve(a):
         al.value = a
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                prob.solve(solver="CLARABEL")
-            except cp.SolverError:
-                return None
-        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
+        if solve_first(prob) not in ("optimal", "inaccurate"):
             return None
         ps = np.asarray(P.value, float)
         po = ps * (1.0 / d)[:, None] * (1.0 / d)[None, :]

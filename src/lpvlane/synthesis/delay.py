@@ -23,7 +23,6 @@ period: the loop's latency is ``d T`` plus the half period of the hold.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import cvxpy as cp
@@ -31,6 +30,7 @@ import numpy as np
 
 from lpvlane.synthesis.affine import Layout, VarSpec, lmi_expressions
 from lpvlane.synthesis.sampled import SampledModels, sampled_models
+from lpvlane.synthesis.lmi import solve_first
 
 
 @dataclass
@@ -143,23 +143,11 @@ def _lmi_feasible(A, B, E, K, d: int, dt_s: float, tau_s: float, state_scale, so
     xexpr = lmi_expressions(lambda v, p: v["X"][:, None], lay, zv, [])[0]
     cons = [e >> 0 for e in exprs] + [xexpr >> np.eye(n), tvar <= 1e6]
     prob = cp.Problem(cp.Minimize(tvar), cons)
-    for solver in solvers:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                opts = {"max_iters": 5000} if solver == "SCS" else {}
-                prob.solve(solver=solver, **opts)
-        except (cp.SolverError, ValueError, ZeroDivisionError):
-            continue
-        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and zv.value is not None:
-            xs = lay.unpack(np.asarray(zv.value, float)[None])["X"][0]
-            xo = xs * ds[:, None] * ds[None, :]
-            if recheck_delay(A, B, E, K, d, xo, dt_s, tau_s) < 0:
-                return xo
-            return None
-        if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return None
-    return None
+    if solve_first(prob, solvers, {"SCS": {"max_iters": 5000}}) not in ("optimal", "inaccurate"):
+        return None
+    xs = lay.unpack(np.asarray(zv.value, float)[None])["X"][0]
+    xo = xs * ds[:, None] * ds[None, :]
+    return xo if recheck_delay(A, B, E, K, d, xo, dt_s, tau_s) < 0 else None
 
 
 def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05,

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
+from lpvlane.synthesis.lmi import solve_first
 
 #: Disturbance models of the performance channel.
 DISTURBANCES: tuple[str, ...] = ("yaw-rate-demand", "phi")
@@ -163,18 +164,7 @@ def certified_l2_gain(A, B, E, K, gain_index=None, *, alpha: float, lookahead_m:
              + _pmat(As, Bs, Es, cxs, cu, Ks, P, j, gi[i], alpha, g, lib=cp))
         cons.append(0.5 * (m + m.T) << -margin * np.eye(m.shape[0]))
     prob = cp.Problem(cp.Minimize(g), cons)
-    for solver in solvers:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                prob.solve(solver=solver)
-        except (cp.SolverError, ValueError, ZeroDivisionError):
-            continue
-        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None:
-            break
-        if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return None
-    if P.value is None:
+    if solve_first(prob, solvers) not in ("optimal", "inaccurate"):
         return None
     po = np.asarray(P.value, float) / d[:, None] / d[None, :]
     gamma = float(g.value) * (1.0 + 1e-6)

@@ -21,6 +21,7 @@ import numpy as np
 
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_positive
+from lpvlane.synthesis.lmi import solve_first
 
 
 @dataclass(frozen=True)
@@ -337,8 +338,7 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
     result is re-checked in numpy in P form; None if no lam is feasible or the re-check fails.
     """
     import time
-    import warnings
-
+    
     import cvxpy as cp
     from scipy import sparse
 
@@ -393,17 +393,10 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
 
     def solve(lv: float) -> float:
         lam.value = float(lv)
-        for solver in solvers:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    prob.solve(solver=solver)
-                except (cp.SolverError, ValueError, ZeroDivisionError):
-                    continue
-            if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and q.value is not None:
-                last[float(lv)] = np.asarray(q.value, float).copy()
-                return float(prob.value)
-        return np.inf
+        if solve_first(prob, solvers) not in ("optimal", "inaccurate"):
+            return np.inf
+        last[float(lv)] = np.asarray(q.value, float).copy()
+        return float(prob.value)
 
     grid = np.geomspace(lam_range[0], lam_range[1], n_grid)
     vals = np.array([solve(g) for g in grid])

@@ -65,6 +65,33 @@ class SolveOutcome:
         return np.stack([y @ qinv for y in self.Y])
 
 
+def solve_first(problem: cp.Problem, solvers=("CLARABEL", "SCS"),
+                options: dict[str, dict] | None = None) -> str:
+    """Solve ``problem`` with the first of ``solvers`` that gives a usable status.
+
+    For the analysis and certificate problems with a fixed gain (delay margin, L2 gain,
+    invariant set, PDLF, fixed-gain baselines), whose numpy re-check decides afterwards.
+    Returns the status group: ``"optimal"`` / ``"inaccurate"`` (values set), ``"infeasible"``
+    (a solver proved it), or ``"failed"`` (every solver raised or returned no usable status).
+    ``options`` maps a solver name to its keyword options.
+    """
+    options = options or {}
+    for solver in solvers:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem.solve(solver=solver, **options.get(solver, {}))
+        except (cp.SolverError, ValueError, ZeroDivisionError):
+            continue
+        status = problem.status
+        if (status in STATUS_OK or status in STATUS_INACCURATE) and all(
+                v.value is not None for v in problem.variables()):
+            return "optimal" if status in STATUS_OK else "inaccurate"
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return "infeasible"
+    return "failed"
+
+
 def vertex_pairs(n_vertices: int) -> list[tuple[int, int]]:
     """All pairs ``(p, q)`` with ``p <= q``: one LMI each (``L_pp`` or ``L_pq + L_qp``)."""
     return [(p, q) for p in range(n_vertices) for q in range(p, n_vertices)]

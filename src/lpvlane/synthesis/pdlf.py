@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import itertools
 import time
-import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
 
 from lpvlane.synthesis.hinf import disturbance_input, output_rows
+from lpvlane.synthesis.lmi import solve_first
 
 
 def eta_rate_bounds(theta: np.ndarray, t_s: np.ndarray, run_id: np.ndarray, offset, scale,
@@ -128,13 +128,8 @@ def compare(A, B, E, K, vertices_eta, rates, *, alpha: float, lookahead_m: float
 
         def solve(a):
             al.value = a
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    prob.solve(solver="CLARABEL")
-                except cp.SolverError:
-                    return None
-            return float(g.value) if prob.status == cp.OPTIMAL else None
+            # optimal only: the PDLF numbers are solver-certified (no numpy re-check yet)
+            return float(g.value) if solve_first(prob) == "optimal" else None
 
         gam = solve(alpha)
         amax = None

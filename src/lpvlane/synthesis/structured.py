@@ -43,6 +43,7 @@ from scipy.linalg import solve_discrete_lyapunov
 from scipy.optimize import minimize
 
 from lpvlane.synthesis.sampled import zoh_blocks
+from lpvlane.synthesis.lmi import solve_first
 
 #: Performance output scales (e_y [m], steering [rad]), as hinf.DEFAULT_OUTPUT_SCALE.
 OUTPUT_SCALE: tuple[float, float] = (0.1, 0.05)
@@ -276,18 +277,7 @@ def certify_camera_delay(A, B, E, K, d: int, *, dt_s: float, tau_s: float, looka
         M = cp.bmat([[-(DX + DX.T), rt * DX], [rt * DX.T, X]])
         cons.append(0.5 * (M + M.T) >> eps * t * np.eye(2 * n))
     prob = cp.Problem(cp.Minimize(t), cons)
-    for solver in solvers:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                prob.solve(solver=solver, **({"max_iters": 5000} if solver == "SCS" else {}))
-        except (cp.SolverError, ValueError, ZeroDivisionError):
-            continue
-        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and X.value is not None:
-            xo = np.asarray(X.value) * ds[:, None] * ds[None, :]
-            if recheck_camera_delay(A, B, E, K, d, xo, dt_s, tau_s, lookahead_m) < 0:
-                return xo
-            return None
-        if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return None
-    return None
+    if solve_first(prob, solvers, {"SCS": {"max_iters": 5000}}) not in ("optimal", "inaccurate"):
+        return None
+    xo = np.asarray(X.value) * ds[:, None] * ds[None, :]
+    return xo if recheck_camera_delay(A, B, E, K, d, xo, dt_s, tau_s, lookahead_m) < 0 else None
