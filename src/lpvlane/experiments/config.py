@@ -420,12 +420,10 @@ def _default_text(val: Any, exact: bool = False) -> str:
     return str(val)
 
 
-def schema_rows(obj: Any = None, path: str = "") -> list[tuple[str, str, str, str, str, str]]:
-    """(table, key, type, default, unit, description) of every configurable key."""
-    obj = ExperimentSettings() if obj is None else obj
-    docs = field_docs(type(obj))
-    hints = _hints(type(obj))
-    rows, nested = [], []
+def _tables(obj: Any, path: str = ""):
+    """``(table, settings object, [(field, value, dotted key), ...])`` of every table of the
+    schema: a table's own keys first, then its nested tables (the order of a TOML file)."""
+    keys, nested = [], []
     for f in dataclasses.fields(obj):
         if not _configurable(f):
             continue
@@ -433,14 +431,26 @@ def schema_rows(obj: Any = None, path: str = "") -> list[tuple[str, str, str, st
         val = getattr(obj, f.name)
         if dataclasses.is_dataclass(val):
             nested.append((val, dotted))
-            continue
-        desc = docs.get(f.name, "")
-        if dotted in DERIVED_KEYS:
-            desc = f"not settable here: {DERIVED_KEYS[dotted]}. " + desc
-        rows.append((path, f.name, _type_name(hints.get(f.name, Any)), _default_text(val),
-                     unit_of(f.name), desc))
+        else:
+            keys.append((f, val, dotted))
+    yield path, obj, keys
     for val, dotted in nested:
-        rows.extend(schema_rows(val, dotted))
+        yield from _tables(val, dotted)
+
+
+def schema_rows(obj: Any = None, path: str = "") -> list[tuple[str, str, str, str, str, str]]:
+    """(table, key, type, default, unit, description) of every configurable key."""
+    obj = ExperimentSettings() if obj is None else obj
+    rows = []
+    for table, owner, keys in _tables(obj, path):
+        docs = field_docs(type(owner))
+        hints = _hints(type(owner))
+        for f, val, dotted in keys:
+            desc = docs.get(f.name, "")
+            if dotted in DERIVED_KEYS:
+                desc = f"not settable here: {DERIVED_KEYS[dotted]}. " + desc
+            rows.append((table, f.name, _type_name(hints.get(f.name, Any)), _default_text(val),
+                         unit_of(f.name), desc))
     return rows
 
 
@@ -461,21 +471,13 @@ def schema_markdown() -> str:
 def settings_toml(obj: Any = None, path: str = "") -> str:
     """A TOML file with every key at its current value (``lpvlane config``)."""
     obj = ExperimentSettings() if obj is None else obj
-    lines, nested = [], []
-    for f in dataclasses.fields(obj):
-        if not _configurable(f):
-            continue
-        dotted = f"{path}.{f.name}" if path else f.name
-        val = getattr(obj, f.name)
-        if dataclasses.is_dataclass(val):
-            nested.append((val, dotted))
-        elif dotted not in DERIVED_KEYS:
-            lines.append(f"{f.name} = {_default_text(val, exact=True)}")
-    text = (f"[{path}]\n" if path and lines else "") + "\n".join(lines) + ("\n" if lines else "")
-    for val, dotted in nested:
-        sub = settings_toml(val, dotted)
-        text += ("\n" if text and sub else "") + sub
-    return text
+    parts = []
+    for table, _, keys in _tables(obj, path):
+        lines = [f"{f.name} = {_default_text(val, exact=True)}" for f, val, dotted in keys
+                 if dotted not in DERIVED_KEYS]
+        if lines:
+            parts.append((f"[{table}]\n" if table else "") + "\n".join(lines) + "\n")
+    return "\n".join(parts)
 
 
 #: The generated part of docs/config.md starts after this heading.
