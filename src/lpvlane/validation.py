@@ -77,6 +77,15 @@ def check_choice(field: str, value: str, choices: tuple[str, ...], *, context: s
     return value
 
 
+def reject_unknown_keys(data: Mapping[str, Any], allowed: Iterable[str], context: str,
+                        what: str = "key(s)", suffix: str = "") -> None:
+    """One-line ConfigError ``"<context>: unknown <what> [...]<suffix>; allowed: [...]"``."""
+    allowed = list(allowed)
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{context}: unknown {what} {unknown}{suffix}; allowed: {allowed}")
+
+
 def from_mapping(cls: type[T], data: dict[str, Any], *, context: str) -> T:
     """Build a dataclass from a mapping, rejecting unknown keys and naming missing ones."""
     names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]

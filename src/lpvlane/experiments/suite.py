@@ -58,7 +58,7 @@ from typing import Any
 
 from lpvlane.conventions import GRAVITY_MPS2
 from lpvlane.errors import ConfigError, LpvlaneError
-from lpvlane.validation import read_toml
+from lpvlane.validation import read_toml, reject_unknown_keys
 
 #: Top-level keys of a suite file.
 SUITE_KEYS = ("name", "baseline", "design", "loop", "defaults", "scenario", "matrix")
@@ -171,10 +171,7 @@ def build_vehicle(spec: Any, context: str = "vehicle"):
     if not isinstance(spec, dict):
         raise ConfigError(f"{context}: vehicle = {spec!r}; allowed: a preset name or a table "
                           f"with keys {list(VEHICLE_KEYS)}")
-    unknown = sorted(set(spec) - set(VEHICLE_KEYS))
-    if unknown:
-        raise ConfigError(f"{context}: unknown vehicle key(s) {unknown}; allowed: "
-                          f"{list(VEHICLE_KEYS)}")
+    reject_unknown_keys(spec, VEHICLE_KEYS, context, "vehicle key(s)")
     if not isinstance(spec.get("preset"), str):
         raise ConfigError(f"{context}: vehicle.preset = {spec.get('preset')!r}; allowed: a "
                           "preset name or a vehicle TOML path")
@@ -264,9 +261,7 @@ def steady_lateral_check(road, veh, tyre, loop, cruise_mps: float) -> tuple[floa
 def _check_scenario_keys(table: dict, where: str) -> None:
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: must be a table, got {table!r}")
-    unknown = sorted(set(table) - set(SCENARIO_KEYS))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {list(SCENARIO_KEYS)}")
+    reject_unknown_keys(table, SCENARIO_KEYS, where)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -357,10 +352,7 @@ def _check_types(spec: dict, suite: str, name: str, base_dir: Path) -> None:
         raise ConfigError(f"{c('speed')}: speed = {sp!r}; allowed: {{ mode = \"roll-limited\", "
                           "cruise_kph = ... }} or { mode = \"constant\", kph = ... }")
     allowed = SPEED_KEYS[sp["mode"]]
-    unknown = sorted(set(sp) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{c('speed')}: unknown key(s) {unknown} for mode {sp['mode']!r}; "
-                          f"allowed: {list(allowed)}")
+    reject_unknown_keys(sp, allowed, c("speed"), suffix=f" for mode {sp['mode']!r}")
     if sp["mode"] == "constant" and "kph" not in sp:
         raise ConfigError(f"{c('speed')}: mode 'constant' needs kph")
     for k in allowed[1:]:
@@ -377,10 +369,7 @@ def _check_types(spec: dict, suite: str, name: str, base_dir: Path) -> None:
     if not isinstance(se, dict):
         raise ConfigError(f"{c('sensing')}: sensing = {se!r}; allowed: a table with keys "
                           f"{list(SENSING_KEYS)}")
-    unknown = sorted(set(se) - set(SENSING_KEYS))
-    if unknown:
-        raise ConfigError(f"{c('sensing')}: unknown key(s) {unknown}; allowed: "
-                          f"{list(SENSING_KEYS)}")
+    reject_unknown_keys(se, SENSING_KEYS, c("sensing"))
     for k, v in se.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ConfigError(f"{c('sensing')}: sensing.{k} = {v!r} has the wrong type; "
@@ -424,10 +413,7 @@ def load_suite(name_or_path: str | Path, check_drivable: bool = True) -> Suite:
     path = resolve_suite(name_or_path)
     src = str(path)
     data = read_toml(path)
-    unknown = sorted(set(data) - set(SUITE_KEYS))
-    if unknown:
-        raise ConfigError(f"{src}: unknown top-level key(s) {unknown}; allowed: "
-                          f"{list(SUITE_KEYS)}")
+    reject_unknown_keys(data, SUITE_KEYS, src, "top-level key(s)")
     name = data.get("name", path.stem)
     if not isinstance(name, str):
         raise ConfigError(f"{src}: name = {name!r}; allowed: a string")
