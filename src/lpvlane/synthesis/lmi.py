@@ -116,11 +116,24 @@ class LmiProblem:
     #: Number of distinct gains Y_g (= n_vertices unless ``gain_index`` ties vertices, e.g.
     #: the residual product set of :mod:`lpvlane.synthesis.residual`).
     n_gains: int | None = None
+    #: Vertex -> solved gain when vertices with identical models were merged
+    #: (:func:`model_classes`); None when every vertex has its own gain variable.
+    gain_map: np.ndarray | None = None
+    #: Vertex LMIs the solution satisfies (all pairs of the original vertex set); differs
+    #: from :attr:`lmi_solved` when identical vertex models were merged.
+    n_conditions: int | None = None
+
+    @property
+    def lmi_solved(self) -> int:
+        """Vertex LMIs handed to the solver (``L_pp``, ``L_pq + L_qp``; without the gain
+        bounds, normalisation and cost blocks)."""
+        return sum(1 for k in self.constraints if k.startswith("L["))
 
     @property
     def lmi_count(self) -> int:
-        """Number of vertex LMIs ``L_pp``, ``L_pq + L_qp`` (without gain bounds/normalisation)."""
-        return sum(1 for k in self.constraints if k.startswith("L["))
+        """Vertex LMIs ``L_pp``, ``L_pq + L_qp`` of the vertex set that the solution satisfies:
+        :attr:`lmi_solved` plus those implied by merged identical vertices."""
+        return self.lmi_solved if self.n_conditions is None else self.n_conditions
 
     def _solve_with(self, solver: str, settings: SynthesisSettings) -> None:
         """One solver call. Clarabel first runs with chordal decomposition of the PSD cones
@@ -171,10 +184,12 @@ class LmiProblem:
                     errors[solver] = f"status {status} without values"
                     continue
                 qv, yv, sv, ev = self.layout.unpack(np.asarray(self.z.value, float)[None])
+                gidx = (range(self.n_gains or self.n_vertices) if self.gain_map is None
+                        else self.gain_map)
                 return SolveOutcome(
                     status=status, group=group, solver=solver, compile_s=compile_s,
                     solve_s=solve_s, objective_value=_float_or_none(self.problem.value),
-                    Q=qv[0], Y=[yv[0, p] for p in range(self.n_gains or self.n_vertices)],
+                    Q=qv[0], Y=[yv[0, p] for p in gidx],
                     sigma=float(sv[0]), eta=float(ev[0]) if self.layout.with_eta else None,
                     solver_errors=errors)
             if status in STATUS_INFEASIBLE:
@@ -281,9 +296,29 @@ def _as_expression(coefs: tuple[np.ndarray, ...], z: cp.Variable, alpha: cp.Para
     return expr
 
 
+def model_classes(A: np.ndarray, B: np.ndarray, E: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices with bit-identical models ``(A_p, B_p[, E_p])``.
+
+    Returns ``(first, cls)``: the index of the first vertex of each class (in vertex order) and
+    the class of every vertex. On the paper's 5-parameter theta box the speed enters only
+    ``E`` (the curvature input), so the 32 vertices have 16 distinct ``(A, B)``.
+    """
+    parts = [np.asarray(A, float), np.asarray(B, float)]
+    if E is not None:
+        parts.append(np.asarray(E, float))
+    keys = np.concatenate([x.reshape(x.shape[0], -1) for x in parts], axis=1)
+    _, first, cls = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)               # classes numbered in the order they appear
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return first[order], rank[np.asarray(cls).reshape(-1)]
+
+
 def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: SynthesisSettings,
                   objective: str | None = None, *, gain_index: np.ndarray | None = None,
-                  pairs: list[tuple[int, int]] | None = None) -> LmiProblem:
+                  pairs: list[tuple[int, int]] | None = None,
+                  merge_identical: bool = True) -> LmiProblem:
     """Build the Q-form synthesis problem over the (scaled) vertex models ``(A_p, B_p, E_p)``.
 
     The models must already be in the scaled state ``x~ = D^-1 x`` (see
@@ -304,6 +339,15 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
     pairs : list of (i, j), optional
         The LMIs ``L_ij + L_ji`` (``L_ii`` for i = j) to impose, where ``L_ij`` closes vertex i
         with the gain of vertex j; default all pairs i <= j (:func:`vertex_pairs`).
+    merge_identical : bool
+        With the default pairs and gains, vertices whose models are identical (:func:`model_classes`;
+        ``E`` counts only for ``hinf``) share one gain and only the LMIs of distinct models are
+        solved. This is exact: the constraint set is invariant under swapping two such vertices'
+        gains, so by convexity the average of any solution over those swaps is a solution with
+        equal gains on identical vertices and the same ``Q``, ``sigma`` and objective; with equal
+        gains ``L_pq + L_qp = 2 L_pp`` inside a class and every pair across two classes is the
+        pair of their representatives. The feasible alphas, gammas and optimal values are
+        those of the unmerged problem; the numpy certificate re-checks all pairs.
 
     Returns
     -------
@@ -314,11 +358,20 @@ def build_problem(A: np.ndarray, B: np.ndarray, E: np.ndarray, settings: Synthes
     B = np.asarray(B, float)
     E = np.asarray(E, float)
     nv, n = A.shape[0], A.shape[1]
-    gidx = np.arange(nv) if gain_index is None else np.asarray(gain_index, int).reshape(nv)
-    ng = int(gidx.max()) + 1
     objective = objective or settings.objective
     # The max-gamma search and its final design only need a well-defined feasible point.
     inner = "feasibility" if objective == "max-gamma" else objective
+    if merge_identical and gain_index is None and pairs is None and nv > 1:
+        first, cls = model_classes(A, B, E if inner == "hinf" else None)
+        if first.size < nv:
+            merged = build_problem(A[first], B[first], E[first], settings, objective,
+                                   merge_identical=False)
+            merged.gain_map = cls
+            merged.n_vertices = nv
+            merged.n_conditions = len(vertex_pairs(nv))
+            return merged
+    gidx = np.arange(nv) if gain_index is None else np.asarray(gain_index, int).reshape(nv)
+    ng = int(gidx.max()) + 1
     layout = _Layout(n=n, nv=ng, with_eta=inner == "hinf")
     z = cp.Variable(layout.size, name="z")
     alpha = cp.Parameter(nonneg=True, name="alpha", value=settings.alpha)
