@@ -50,6 +50,17 @@ SCENARIO_COLUMNS = ("scenario", "family", "controller", "design", "road_kind", "
                     "camera_rate_hz", "camera_noise_m", "yaw_rate_noise_radps", "design_for",
                     "synthesis", "run_key")
 RETRIES = 3
+#: Collection settings of every suite design unless the suite's ``[design.collect]`` sets them:
+#: the speed range the suites drive (issue #10 item 4; 30-130 km/h, the standard suite's
+#: constant speeds), not the paper's 40-110 km/h of ``CollectSettings`` (which ``lpvlane
+#: reproduce`` keeps). Outside the collected polytope the controller projects and counts.
+SUITE_COLLECT_DEFAULTS: dict = {"speed_min_kph": 30.0, "speed_max_kph": 130.0}
+
+
+def suite_collect(collect: dict) -> dict:
+    """The collection overrides of a suite design: :data:`SUITE_COLLECT_DEFAULTS` under the
+    suite's own ``[design.collect]`` table."""
+    return {**SUITE_COLLECT_DEFAULTS, **dict(collect)}
 
 
 # --------------------------------------------------------------------------- worker tasks
@@ -176,9 +187,10 @@ def plan(suite: Suite) -> _Plan:
         vspec = design_vehicle_spec(sc.spec)
         veh, tyre = build_vehicle(vspec)
         dkey = "data-" + sha256_obj({"plant": plant_record(veh, tyre)["sha256"],
-                                     "collect": suite.design["collect"],
+                                     "collect": suite_collect(suite.design["collect"]),
                                      "reduce": suite.design["reduce"]})[:12]
-        data.setdefault(dkey, (vspec, suite.design["collect"], suite.design["reduce"]))
+        data.setdefault(dkey, (vspec, suite_collect(suite.design["collect"]),
+                               suite.design["reduce"]))
         syn = {**suite.design["synthesis"], **sc.spec["synthesis"]}
         for c in sc.spec["controllers"]:
             if c in DESIGN_KINDS:
