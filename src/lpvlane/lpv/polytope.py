@@ -25,6 +25,7 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, QhullError
 
 from lpvlane.errors import ParameterError
+from lpvlane.lpv._polytope_kernel import corner_screen, tight_log_volume
 from lpvlane.lpv.normalization import as_data_matrix
 from lpvlane.validation import check_int, check_range
 
@@ -257,44 +258,29 @@ def count_corner_simplices(points_unit: np.ndarray, tol: float = 1e-9,
     """Counts for the unreduced corner-simplex construction: (total, non-degenerate, containing).
 
     ``points_unit`` are samples in unit-box coordinates [0, 1]^l. For l = 5 there are
-    C(32, 6) = 906192 candidates; they are processed in chunks (determinants of 0/1 matrices
-    are integers, so degeneracy is exact). Containment is first screened on the convex-hull
-    vertices (a simplex contains the data iff it contains its hull), which discards almost
-    all candidates on the first few points. Returns None counts above ``max_candidates``.
+    C(32, 6) = 906192 candidates, visited by one compiled loop
+    (:func:`lpvlane.lpv._polytope_kernel.corner_screen`; determinants of 0/1 matrices are
+    integers, so degeneracy is exact). Containment is screened on the 64 samples farthest from
+    the centre, which discards almost every candidate on the first point; survivors are
+    checked on the convex-hull vertices (a simplex contains the data iff it contains its
+    hull). Returns None counts above ``max_candidates``. ``chunk`` is unused (kept for
+    callers).
     """
     x = as_data_matrix(points_unit, "points_unit")
     l = x.shape[1]
     total = n_candidates(l)
     if total > max_candidates:
         return total, None, None
-    pts = _support_points(x)
-    # Order the screening points by distance from the centre: extreme points fail first.
-    pts = pts[np.argsort(-np.linalg.norm(pts - 0.5, axis=1))]
-    aug_pts = np.hstack([pts, np.ones((pts.shape[0], 1))])
-    bits = ((np.arange(2 ** l)[:, None] >> np.arange(l)[None, :]) & 1).astype(float)
-    nondeg = containing = 0
-    combos = itertools.combinations(range(2 ** l), l + 1)
-    while True:
-        block = np.array(list(itertools.islice(combos, chunk)), dtype=np.int64)
-        if block.size == 0:
-            break
-        mats = np.concatenate([bits[block].transpose(0, 2, 1),
-                               np.ones((block.shape[0], 1, l + 1))], axis=1)
-        dets = np.linalg.det(mats)
-        good = np.abs(dets) > 0.5  # integer determinants: nonzero means >= 1
-        nondeg += int(good.sum())
-        if not good.any():
-            continue
-        inv = np.linalg.inv(mats[good])
-        alive = np.ones(inv.shape[0], dtype=bool)
-        for k in range(0, aug_pts.shape[0], 16):
-            xi = np.einsum("cij,pj->cpi", inv[alive], aug_pts[k:k + 16])
-            ok = xi.min(axis=(1, 2)) >= -tol
-            idx = np.flatnonzero(alive)
-            alive[idx[~ok]] = False
-            if not alive.any():
-                break
-        containing += int(alive.sum())
+    # Screen on the most extreme samples first (they fail first); only if a candidate
+    # survives them all is the hull computed and every candidate checked on all its vertices.
+    order = np.argsort(-np.linalg.norm(x - 0.5, axis=1), kind="stable")
+    aug = np.hstack([x[order[:64]], np.ones((min(64, x.shape[0]), 1))])
+    nondeg, containing = corner_screen(l, np.ascontiguousarray(aug), tol)
+    if containing:
+        pts = _support_points(x)
+        pts = pts[np.argsort(-np.linalg.norm(pts - 0.5, axis=1), kind="stable")]
+        aug = np.hstack([pts, np.ones((pts.shape[0], 1))])
+        containing = corner_screen(l, np.ascontiguousarray(aug), tol)[1]
     return total, nondeg, containing
 
 
@@ -425,13 +411,12 @@ def tight_simplex(h: np.ndarray, settings: TightSimplexSettings | None = None) -
             return np.array([unit_from_angles(z[k * (m - 1):(k + 1) * (m - 1)], m)
                              for k in range(m + 1)])
 
+        pts_c = np.ascontiguousarray(pts, dtype=float)
+
         def objective(z: np.ndarray) -> float:
-            nrm = unpack(z)
-            verts = simplex_from_normals(nrm, (pts @ nrm.T).max(axis=0))
-            if verts is None:
-                return 1e6  # normals do not positively span: unbounded, reject
-            vol = abs(np.linalg.det(verts[1:] - verts[0]))
-            return math.log(vol) if vol > 0 else 1e6
+            # log|det(V[1:] - V[0])| of simplex_from_normals(unpack(z), support of pts);
+            # 1e6 when the normals do not positively span (unbounded): compiled, ~20x faster.
+            return tight_log_volume(np.ascontiguousarray(z, dtype=float), pts_c, m)
 
         rng = np.random.default_rng(s.seed)
         n0 = n_best
