@@ -94,3 +94,34 @@ def test_bad_settings_are_one_line_errors(kw, field):
     assert field in msg and "\n" not in msg
     if field.startswith("bound"):
         assert "nominal" in msg
+
+
+def test_no_update_in_transients_only_in_steady_cornering():
+    # A lane-change-like yaw motion (0.25 Hz, a_y up to 1.5 m/s^2): quasi-static model
+    # errors, no update; then the same yaw rate held: steady cornering, updates.
+    est = StiffnessEstimator(VEH, CF0, CR0)
+    vx, t = 20.0, np.arange(0.0, 8.0, 0.01)
+    for tk in t:
+        r = 0.075 * math.sin(2 * math.pi * 0.25 * tk)
+        est.update(0.01, r, vx * r, 0.0, vx, 0.0, 0.0, True)
+    assert est.updates == 0
+    _feed(est, 300, ay=1.5, r=0.075, steer=0.012)
+    assert est.updates > 100
+
+
+def test_load_scheduled_nominal_follows_the_braking_load_transfer():
+    # Braking at 1.5 m/s^2 on a straight moves load to the front axle: the nominal (and the
+    # estimate, no update) is the spec tyre's stiffness at the shifted quasi-static loads.
+    import dataclasses
+
+    from lpvlane.vehicle.tyre import axle_cornering_stiffness
+
+    est = StiffnessEstimator(VEH, CF0, CR0, tyre=TYRE)
+    for _ in range(300):
+        cf, cr = est.update(0.01, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0, True, ax_mps2=-1.5)
+    ff, fr = VEH.static_axle_loads_n
+    d = VEH.mass_kg * VEH.cg_height_m * 1.5 / VEH.wheelbase_m
+    spec = dataclasses.replace(TYRE, LMUY=1.0, LKYA=1.0)
+    assert cf == pytest.approx(axle_cornering_stiffness(spec, (ff + d) / 2, (ff + d) / 2), 1e-9)
+    assert cr == pytest.approx(axle_cornering_stiffness(spec, (fr - d) / 2, (fr - d) / 2), 1e-9)
+    assert cf > 1.02 * CF0 and cr < 0.98 * CR0 and est.updates == 0

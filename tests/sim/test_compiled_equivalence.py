@@ -6,6 +6,8 @@ plant), so the logs agree to rounding: max |e_y difference| <= 1e-9 m (docs/loop
 
 import dataclasses
 
+import re
+
 import numpy as np
 import pytest
 
@@ -61,6 +63,7 @@ def _compare(a, b):
     assert len(a["t_s"]) == len(b["t_s"])
     ma = {k: v for k, v in a.meta.items() if k not in ("wall_s", "engine")}
     mb = {k: v for k, v in b.meta.items() if k not in ("wall_s", "engine")}
+    ma["stop_reason"], mb["stop_reason"] = (_rounded(m["stop_reason"]) for m in (ma, mb))
     assert ma == mb
     assert b.meta["engine"] == "compiled"
     assert np.max(np.abs(a["e_y_m"] - b["e_y_m"]), initial=0.0) <= TOL_EY_M
@@ -105,6 +108,10 @@ def _both(ctrl_fn, st):
     return out
 
 
+def _rounded(text: str) -> str:
+    return re.sub(r"-?\d+\.\d{6,}", lambda m: f"{float(m.group()):.10g}", text)
+
+
 def test_failures_and_stops_alike():
     nan_gain = lambda: fixed_gain_controller(np.array([np.nan, 0.0, 0.0, 0.0]), 0.5)  # noqa
     wrong_sign = lambda: fixed_gain_controller(np.array([2.0, 1.0, 8.0, 0.0]), 0.5)  # noqa
@@ -122,7 +129,8 @@ def test_failures_and_stops_alike():
         a, b = _both(ctrl_fn, st)
         assert type(a) is type(b), what
         if isinstance(a, SimulationError):
-            assert what in str(a) and str(a) == str(b)
+            # Numbers in the messages (eta) agree to rounding, as the logs (1e-13).
+            assert what in str(a) and _rounded(str(a)) == _rounded(str(b))
             assert a.time_s == pytest.approx(b.time_s, abs=1e-12)
             a, b = a.result, b.result
         else:

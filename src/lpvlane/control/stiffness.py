@@ -1,7 +1,8 @@
 """Online estimation of the axle cornering stiffness 2C_f, 2C_r from signals a car has.
 
-Inputs at every control step: IMU yaw rate ``r`` and lateral acceleration ``a_y``, the measured
-road-wheel angle ``delta`` (steering-angle sensor), the wheel-speed ``V_x`` and the lane-state
+Inputs at every control step: IMU yaw rate ``r``, lateral and longitudinal acceleration
+``a_y``, ``a_x``, the measured road-wheel angle ``delta`` (steering-angle sensor), the
+wheel-speed ``V_x`` and the lane-state
 estimate (``de_y``, ``e_psi``) of :mod:`lpvlane.control.estimator`, which gives the lateral
 velocity ``v_y = (de_y - V_x sin e_psi) / cos e_psi``. Stiffness is AXLE stiffness in N/rad
 (``theta_2 = 2C_f``, ``theta_4 = 2C_r`` of :mod:`lpvlane.conventions`), i.e. the plant's
@@ -18,14 +19,30 @@ with slip angles ``alpha_f = delta - (v_y + l_f r) / V_x``, ``alpha_r = (l_r r -
 ``F = C alpha``. In the compliances ``w = 1/C`` two linear regressions follow:
 
 1. ``delta - L r / V_x = F_f w_f - F_r w_r`` (``alpha_f - alpha_r``: no ``v_y`` needed, exact
-   for the model; on a steady curve this only fixes the understeer combination
-   ``l_r w_f - l_f w_r``, transients (``r' != 0``) separate the axles);
+   for the model; on a steady curve this fixes the understeer combination
+   ``l_r w_f - l_f w_r``);
 2. ``(l_r r - v_y) / V_x = F_r w_r`` (uses the camera-derived ``v_y``, weighted by its
-   uncertainty; this separates the axles on a steady curve). Used only in steady cornering
-   (``|r'| <= vy_max_yaw_accel_radps2``) and not on tight bends
-   (``|r| / V_x > vy_max_curvature_1pm``), where the lane estimate of ``v_y`` is biased (lag
-   in transients, the camera's cubic fit on tight bends); there the prior (nominal) fixes the
-   direction regression 1 does not see.
+   uncertainty; this separates the axles on a steady curve). Not on tight bends
+   (``|r| / V_x > vy_max_curvature_1pm``), where the camera's cubic fit biases ``e_psi``; there
+   the prior (nominal) fixes the direction regression 1 does not see.
+
+Both regressions update only in STEADY cornering: ``|r'|`` (low-passed with the time constant
+``steady_s``) at most ``steady_rate_1ps * |r|`` for at least ``steady_s``. The quasi-static
+balance above does not hold in transients (lane changes, clothoids, the closed loop's own
+corrections): the roll and load-transfer lag, tyre relaxation and the lag of the lane estimate
+of ``v_y`` bias the regressions there by 5-15 %, which the filter, fed at 100 Hz with correlated
+errors, took for information (a lane change moved the estimate by 5-13 % and doubled the
+feed-forward's RMS e_y). The relative threshold lets the end of a curve-entry clothoid count.
+
+Load-scheduled nominal (``load_scheduled_nominal``): the axle stiffness of a tyre depends on its
+load, which moves with braking and accelerating (``m h a_x / L`` between the axles: +-4-7 % of
+the axle stiffness at 1-1.5 m/s^2, every curve entry and exit with the roll-limited speed) and
+with the lateral load transfer (the sum of the two wheels' stiffness drops, the tyre being
+concave in F_z). The nominal is therefore the spec tyre's cornering stiffness at the
+quasi-static wheel loads of the measured ``a_x`` and ``a_y`` (vehicle data: CG height, roll
+stiffness split, roll-centre height, tracks; :func:`lateral_load_transfer`), and the filter
+estimates the ratio ``g`` to it, which then stays constant through a braking-cornering-
+accelerating sequence instead of having to follow it.
 
 The unknowns are the normalised compliances ``g = w / w_nominal`` (1 at the nominal stiffness),
 estimated by a Kalman filter with a random-walk model (recursive least squares with a bounded
@@ -35,8 +52,9 @@ through the same low-pass (two first-order stages of ``filter_tau_s``) so that t
 cancels between the two sides; the derivative is a backward difference, the other signals are
 averaged over the same step (both then refer to the middle of the step).
 
-Gating: an update needs ``ay_min_mps2 <= |a_y,filtered| <= ay_max_mps2`` (no information on a
-straight; non-linear tyres above) and ``V_x >= speed_min_mps``. Bounds: the estimate is clipped to
+Gating: an update needs steady cornering (above), ``ay_min_mps2 <= |a_y,filtered| <=
+ay_max_mps2`` (no information on a straight; non-linear tyres above) and
+``V_x >= speed_min_mps``. Bounds: the estimate is clipped to
 ``[bound_low_rel, bound_high_rel] x nominal`` (counted). Fallback: a non-finite estimate or
 covariance resets to the nominal stiffness and the initial covariance (counted); the loop goes
 on.
@@ -51,9 +69,18 @@ Tuning (defaults)
   model error; ``ay_max_mps2 = 6``: the secant stiffness drops by > 10 % above ~0.6 g.
 * ``sigma_model_rad = 3e-4``: std of the error of regression 1 (lumping of the four wheels,
   relaxation, the secant/tangent difference at moderate a_y).
-* ``sigma_vy_mps = 0.1``: std of the camera-derived ``v_y`` (with camera noise); regression 2
-  gets ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. From a nominal 25-30 % off,
-  a curve brings the estimate to 6-11 % RMS (5-9 % with 0.02 m/s, which camera noise breaks).
+* ``sigma_vy_mps = 0.2``: std of the camera-derived ``v_y`` (with camera noise); regression 2
+  gets ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. With camera noise the closed
+  loop correlates the v_y error with the regressor (errors in variables): 0.1 m/s let a
+  0.02 m camera noise bias the curve estimate by 11 % (0.2: 8 %, 0.3: 6 %), while a larger
+  value slows the convergence from a wrong nominal (tyres 15 % softer: e_y RMS 1.15 / 1.23 /
+  1.34 x true scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s).
+* ``steady_rate_1ps = 0.5`` 1/s, ``steady_s = 0.5`` s: on the development set (own scenarios:
+  lane changes 2.5-5 m at 60-120 km/h, arcs R 60-250 m, S-bends, a highway, three vehicles,
+  payload, tyres +-15 %) the lane changes no longer update at all (they are transients
+  throughout) and are within 3 % of true scheduling (before: up to 2.3x), curves keep their
+  estimate; 0.1-0.3 1/s delay the convergence on the curve from a wrong nominal (R 120 m,
+  sigma_vy 0.1 m/s: 2.3 / 1.9 / 1.7 x true scheduling at 0.1 / 0.2 / 0.3 against 1.15 at 0.5).
 * ``initial_std_rel = 0.3``: prior std of ``g`` (30 % of nominal); the covariance never grows
   above it.
 * ``random_walk_rel = 0.05`` 1/sqrt(s): how fast the stiffness may change (load, temperature);
@@ -61,16 +88,17 @@ Tuning (defaults)
 
 Numba kernel (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
 -------------------------------------------------------------------------
-``stiffness_estimator_step(state, params, dt_s, yaw_rate_radps, ay_mps2, steer_rad, speed_mps,
-de_y_mps, e_psi_rad, lane_valid, out) -> None``; writes ``out`` (2,) = ``[2C_f, 2C_r]`` [N/rad]
-(the estimate after this step). All float64.
+``stiffness_estimator_step(state, params, dt_s, yaw_rate_radps, ay_mps2, ax_mps2, steer_rad,
+speed_mps, de_y_mps, e_psi_rad, lane_valid, out) -> None``; writes ``out`` (2,) =
+``[2C_f, 2C_r]`` [N/rad] (the estimate after this step, at the current loads). All float64.
 
 * ``state`` (SS_SIZE,): ``[g_f, g_r, P_ff, P_fr, P_rr, r filter stage 1, r stage 2, a_y 1, a_y 2,
   z_a 1, z_a 2, z_r 1, z_r 2, previous stage-2 values of r, a_y, z_a, z_r, initialised,
-  updates, fallbacks, bound hits, steps]`` (``z_a = delta - L r / V_x``,
-  ``z_r = (l_r r - v_y) / V_x``) (indices ``SS_*``); create with
-  :func:`stiffness_estimator_state`.
-* ``params`` (SP_SIZE,): see ``SP_*`` and :func:`stiffness_estimator_params`.
+  updates, fallbacks, bound hits, steps, steady time, a_x 1, a_x 2, previous a_x 2,
+  low-passed r']`` (``z_a = delta - L r / V_x``, ``z_r = (l_r r - v_y) / V_x``) (indices
+  ``SS_*``); create with :func:`stiffness_estimator_state`.
+* ``params`` (SP_TYRE + tyre coefficients,): see ``SP_*`` and
+  :func:`stiffness_estimator_params`.
 * ``lane_valid`` 1.0 when ``de_y``/``e_psi`` come from an initialised lane estimate (else
   regression 2 is skipped).
 """
@@ -84,20 +112,23 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lpvlane.conventions import GRAVITY_MPS2
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_range
 from lpvlane.vehicle.params import VehicleParams
-from lpvlane.vehicle.tyre import TyreParams, axle_cornering_stiffness
+from lpvlane.vehicle.tyre import TyreParams, axle_cornering_stiffness, cornering_stiffness_scalar
 
 # --- kernel layouts ------------------------------------------------------------------------
 (SS_GF, SS_GR, SS_PFF, SS_PFR, SS_PRR, SS_R1, SS_R2, SS_AY1, SS_AY2, SS_ZA1, SS_ZA2, SS_ZR1,
  SS_ZR2, SS_R2P, SS_AY2P, SS_ZA2P, SS_ZR2P, SS_INIT, SS_UPDATES, SS_FALLBACKS, SS_BOUND_HITS,
- SS_STEPS) = range(22)
-SS_SIZE = 22
+ SS_STEPS, SS_STEADY, SS_AX1, SS_AX2, SS_AX2P, SS_RDS) = range(27)
+SS_SIZE = 27
 (SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
  SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
- SP_VY_RDMAX) = range(20)
-SP_SIZE = 20
+ SP_RDREL, SP_TSTEADY, SP_LOAD, SP_HCG, SP_FZF0, SP_FZR0, SP_LTF, SP_LTR, SP_SCF,
+ SP_SCR) = range(29)
+#: The spec tyre's coefficient array (:meth:`TyreParams.as_array`) follows the fixed slots.
+SP_TYRE = 29
 
 
 @dataclass(frozen=True)
@@ -122,9 +153,12 @@ class StiffnessSettings:
     vy_max_curvature_1pm : regression 2 only while the path curvature ``|r| / V_x`` is below
         this [1/m], [0, 1] (the camera's cubic fit biases ``e_psi`` like ``kappa^3``: about
         6e-4 rad on R = 80 m, 5e-3 rad on R = 40 m).
-    vy_max_yaw_accel_radps2 : regression 2 only while ``|r'|`` is below this [rad/s^2],
-        [0, 10] (steady cornering: the lane estimate of ``v_y`` lags in transients, e.g. on a
-        clothoid into a tight bend).
+    steady_rate_1ps : updates only in steady cornering, ``|r'| <= steady_rate_1ps |r|``
+        (``r'`` low-passed over ``steady_s``) [1/s], [0, 100].
+    steady_s : the cornering must have been steady this long, also the time constant of the
+        ``r'`` low-pass [s], [0, 10].
+    load_scheduled_nominal : nominal stiffness at the quasi-static tyre loads of the measured
+        ``a_x``, ``a_y`` (true) or at the static loads (false).
     initial_std_rel : prior and largest std of the normalised compliance [-], (0, 2].
     random_walk_rel : random-walk std of the normalised compliance [1/sqrt(s)], [0, 1].
     bound_low_rel, bound_high_rel : physical bounds relative to nominal, (0, 1] and [1, 10]
@@ -138,11 +172,13 @@ class StiffnessSettings:
     ay_max_mps2: float = 6.0
     speed_min_mps: float = 5.0
     sigma_model_rad: float = 3e-4
-    sigma_vy_mps: float = 0.1
+    sigma_vy_mps: float = 0.2
     sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
     vy_max_curvature_1pm: float = 0.014
-    vy_max_yaw_accel_radps2: float = 0.01
+    steady_rate_1ps: float = 0.5
+    steady_s: float = 0.5
+    load_scheduled_nominal: bool = True
     initial_std_rel: float = 0.3
     random_walk_rel: float = 0.05
     bound_low_rel: float = 0.3
@@ -166,8 +202,11 @@ class StiffnessSettings:
             raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
                                  "true or false", c)
         check_range("vy_max_curvature_1pm", self.vy_max_curvature_1pm, 0.0, 1.0, context=c)
-        check_range("vy_max_yaw_accel_radps2", self.vy_max_yaw_accel_radps2, 0.0, 10.0,
-                    context=c)
+        check_range("steady_rate_1ps", self.steady_rate_1ps, 0.0, 100.0, context=c)
+        check_range("steady_s", self.steady_s, 0.0, 10.0, context=c)
+        if not isinstance(self.load_scheduled_nominal, bool):
+            raise ParameterError("load_scheduled_nominal", self.load_scheduled_nominal,
+                                 "true or false", c)
         check_range("initial_std_rel", self.initial_std_rel, 0.0, 2.0, low_open=True, context=c)
         check_range("random_walk_rel", self.random_walk_rel, 0.0, 1.0, context=c)
         if not (isinstance(self.bound_low_rel, (int, float)) and self.bound_low_rel <= 1.0):
@@ -200,12 +239,46 @@ def nominal_axle_stiffness(vehicle: VehicleParams, tyre: TyreParams,
     return float(cf), float(cr)
 
 
+def _spec_tyre(tyre: TyreParams) -> TyreParams:
+    """The tyre as specified: its road/condition scaling factors LMUY, LKYA reset to 1."""
+    return dataclasses.replace(tyre, LMUY=1.0, LKYA=1.0)
+
+
+def lateral_load_transfer(vehicle: VehicleParams) -> tuple[float, float]:
+    """Steady-state lateral load transfer per wheel [N per m/s^2] of the front and rear axle.
+
+    Textbook quasi-static split from the vehicle data: the sprung mass rolls by
+    ``phi = m_s h_rc a_y / (K_f + K_r - m_s g h_rc)`` (``h_rc`` its CG above the roll axis),
+    each axle carries ``K phi`` of the roll moment plus its share of the sprung mass at the
+    roll-centre height and its unsprung mass at the wheel radius, over its track.
+    """
+    v = vehicle
+    kf, kr = v.roll_stiffness_front_nmprad, v.roll_stiffness_rear_nmprad
+    g = GRAVITY_MPS2
+    phi = v.sprung_mass_kg * v.h_rc_m / max(kf + kr - v.sprung_mass_kg * g * v.h_rc_m, 1e-6)
+    m_u = v.mass_kg - v.sprung_mass_kg
+    out = []
+    for k, share, track in ((kf, v.lr_m / v.wheelbase_m, v.track_front_m),
+                            (kr, v.lf_m / v.wheelbase_m, v.track_rear_m)):
+        out.append((k * phi + v.sprung_mass_kg * share * v.roll_center_height_m
+                    + m_u * share * v.wheel_radius_m) / track)
+    return out[0], out[1]
+
+
 def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
                                cr_nominal_nprad: float,
-                               settings: StiffnessSettings = StiffnessSettings()) -> np.ndarray:
-    """Kernel parameter vector (layout ``SP_*``)."""
+                               settings: StiffnessSettings = StiffnessSettings(),
+                               tyre: TyreParams | None = None) -> np.ndarray:
+    """Kernel parameter vector (layout ``SP_*``, then the spec tyre's coefficients).
+
+    ``tyre`` (the plant's tyre type; its scaling factors are not used) gives the load
+    dependence of the nominal stiffness (``settings.load_scheduled_nominal``); without it the
+    nominal is constant.
+    """
     st = settings
-    p = np.zeros(SP_SIZE)
+    load = st.load_scheduled_nominal and tyre is not None
+    c = _spec_tyre(tyre).as_array() if load else np.zeros(0)
+    p = np.zeros(SP_TYRE + c.size)
     p[SP_M] = vehicle.mass_kg
     p[SP_IZ] = vehicle.yaw_inertia_kgm2
     p[SP_LF] = vehicle.lf_m
@@ -225,7 +298,18 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_USE_VY] = 1.0 if st.use_lateral_velocity else 0.0
     p[SP_VY_KMAX] = st.vy_max_curvature_1pm
     p[SP_SIGMA_PSI] = st.sigma_heading_rad
-    p[SP_VY_RDMAX] = st.vy_max_yaw_accel_radps2
+    p[SP_RDREL] = st.steady_rate_1ps
+    p[SP_TSTEADY] = st.steady_s
+    if load:
+        ff, fr = vehicle.static_axle_loads_n
+        p[SP_LOAD] = 1.0
+        p[SP_HCG] = vehicle.cg_height_m
+        p[SP_FZF0], p[SP_FZR0] = ff, fr
+        p[SP_LTF], p[SP_LTR] = lateral_load_transfer(vehicle)
+        p[SP_TYRE:] = c
+        # The nominal's ratio to the spec tyre at the static loads (1 unless set explicitly).
+        p[SP_SCF] = p[SP_CF0] / (2.0 * cornering_stiffness_scalar(c, 0.5 * ff))
+        p[SP_SCR] = p[SP_CR0] / (2.0 * cornering_stiffness_scalar(c, 0.5 * fr))
     return p
 
 
@@ -244,6 +328,30 @@ def stiffness_estimator_state(params: np.ndarray) -> np.ndarray:
     s = np.zeros(SS_SIZE)
     _reset_nominal(s, params)
     return s
+
+
+@numba.njit(cache=True)
+def nominal_at(params: np.ndarray, ax_mps2: float, ay_mps2: float, out: np.ndarray) -> None:
+    """Nominal axle stiffness (2C_f, 2C_r) [N/rad] at the accelerations ``a_x``, ``a_y``.
+
+    Constant without the load model; with it, the spec tyre's cornering stiffness at the
+    quasi-static wheel loads (longitudinal transfer ``m h a_x / L``, lateral transfer
+    ``SP_LTF``/``SP_LTR`` x ``a_y`` per wheel) times the nominal's ratio ``SP_SCF``/``SP_SCR``.
+    """
+    if params[SP_LOAD] < 0.5:
+        out[0] = params[SP_CF0]
+        out[1] = params[SP_CR0]
+        return
+    c = params[SP_TYRE:]
+    dlong = params[SP_M] * params[SP_HCG] * ax_mps2 / (params[SP_LF] + params[SP_LR])
+    zf = 0.5 * (params[SP_FZF0] - dlong)
+    zr = 0.5 * (params[SP_FZR0] + dlong)
+    df = params[SP_LTF] * abs(ay_mps2)
+    dr = params[SP_LTR] * abs(ay_mps2)
+    out[0] = params[SP_SCF] * (cornering_stiffness_scalar(c, max(zf - df, 0.0))
+                               + cornering_stiffness_scalar(c, zf + df))
+    out[1] = params[SP_SCR] * (cornering_stiffness_scalar(c, max(zr - dr, 0.0))
+                               + cornering_stiffness_scalar(c, zr + dr))
 
 
 @numba.njit(cache=True)
@@ -266,9 +374,9 @@ def _kf_update(state: np.ndarray, h0: float, h1: float, resid: float, var: float
 
 @numba.njit(cache=True)
 def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
-                             yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
-                             speed_mps: float, de_y_mps: float, e_psi_rad: float,
-                             lane_valid: float, out: np.ndarray) -> None:
+                             yaw_rate_radps: float, ay_mps2: float, ax_mps2: float,
+                             steer_rad: float, speed_mps: float, de_y_mps: float,
+                             e_psi_rad: float, lane_valid: float, out: np.ndarray) -> None:
     """One control step of the stiffness estimator (layouts in the module docstring)."""
     m = params[SP_M]
     iz = params[SP_IZ]
@@ -279,16 +387,19 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
     za = steer_rad - wb * yaw_rate_radps / vx
     vy = (de_y_mps - vx * math.sin(e_psi_rad)) / math.cos(e_psi_rad)
     zr = (lr * yaw_rate_radps - vy) / vx
-    if not (math.isfinite(za) and math.isfinite(zr) and math.isfinite(ay_mps2)):
+    if not (math.isfinite(za) and math.isfinite(zr) and math.isfinite(ay_mps2)
+            and math.isfinite(ax_mps2)):
         # A broken sensor sample: no filter update (the filters would carry the NaN).
         held = state[SS_INIT] > 0.5
         za = state[SS_ZA2] if held else 0.0
         zr = state[SS_ZR2] if held else 0.0
         ay_in = state[SS_AY2] if held else 0.0
         r_in = state[SS_R2] if held else 0.0
+        ax_in = state[SS_AX2] if held else 0.0
         valid_in = False
     else:
         ay_in = ay_mps2
+        ax_in = ax_mps2
         r_in = yaw_rate_radps
         valid_in = True
     a = dt_s / (params[SP_TAU] + dt_s)
@@ -301,11 +412,14 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         state[SS_ZA2] = za
         state[SS_ZR1] = zr
         state[SS_ZR2] = zr
+        state[SS_AX1] = ax_in
+        state[SS_AX2] = ax_in
         state[SS_INIT] = 1.0
     state[SS_R2P] = state[SS_R2]
     state[SS_AY2P] = state[SS_AY2]
     state[SS_ZA2P] = state[SS_ZA2]
     state[SS_ZR2P] = state[SS_ZR2]
+    state[SS_AX2P] = state[SS_AX2]
     state[SS_R1] += a * (r_in - state[SS_R1])
     state[SS_R2] += a * (state[SS_R1] - state[SS_R2])
     state[SS_AY1] += a * (ay_in - state[SS_AY1])
@@ -314,6 +428,8 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
     state[SS_ZA2] += a * (state[SS_ZA1] - state[SS_ZA2])
     state[SS_ZR1] += a * (zr - state[SS_ZR1])
     state[SS_ZR2] += a * (state[SS_ZR1] - state[SS_ZR2])
+    state[SS_AX1] += a * (ax_in - state[SS_AX1])
+    state[SS_AX2] += a * (state[SS_AX1] - state[SS_AX2])
     state[SS_STEPS] += 1.0
 
     # Prediction: random walk, covariance bounded by the prior.
@@ -328,13 +444,24 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         state[SS_PRR] /= big
 
     ayf = 0.5 * (state[SS_AY2] + state[SS_AY2P])
+    rdot = (state[SS_R2] - state[SS_R2P]) / dt_s
+    # Steady cornering: |r'| small for steady_s (transients carry unmodelled dynamics). r' is
+    # low-passed over steady_s for this test so that gyro noise does not close the gate.
+    if valid_in and state[SS_STEPS] > 2.0:
+        state[SS_RDS] += dt_s / (params[SP_TSTEADY] + dt_s) * (rdot - state[SS_RDS])
+    if valid_in and abs(state[SS_RDS]) <= params[SP_RDREL] * abs(state[SS_R2]):
+        state[SS_STEADY] += dt_s
+    else:
+        state[SS_STEADY] = 0.0
     if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
+            and state[SS_STEADY] >= params[SP_TSTEADY] - 0.5 * dt_s
             and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):
-        rdot = (state[SS_R2] - state[SS_R2P]) / dt_s
         ff = (m * lr * ayf + iz * rdot) / wb
         fr = (m * lf * ayf - iz * rdot) / wb
-        wf0 = 1.0 / params[SP_CF0]
-        wr0 = 1.0 / params[SP_CR0]
+        # Nominal compliance at the loads of the filtered accelerations (same lag as the rest).
+        nominal_at(params, 0.5 * (state[SS_AX2] + state[SS_AX2P]), ayf, out)
+        wf0 = 1.0 / out[0]
+        wr0 = 1.0 / out[1]
         sig = params[SP_SIGMA]
         # Regression 1: alpha_f - alpha_r = F_f w_f - F_r w_r.
         h0 = ff * wf0
@@ -342,8 +469,7 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         y1 = 0.5 * (state[SS_ZA2] + state[SS_ZA2P])
         _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], sig * sig)
         if (params[SP_USE_VY] > 0.5 and lane_valid > 0.5
-                and abs(state[SS_R2]) <= params[SP_VY_KMAX] * vx
-                and abs(rdot) <= params[SP_VY_RDMAX]):
+                and abs(state[SS_R2]) <= params[SP_VY_KMAX] * vx):
             # Regression 2: alpha_r = F_r w_r with the camera-derived lateral velocity.
             h1 = fr * wr0
             y2 = 0.5 * (state[SS_ZR2] + state[SS_ZR2P])
@@ -370,8 +496,11 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
             hit = True
     if hit:
         state[SS_BOUND_HITS] += 1.0
-    out[0] = params[SP_CF0] / state[SS_GF]
-    out[1] = params[SP_CR0] / state[SS_GR]
+    # The estimate at the current loads (first filter stage: the loads follow a_x, a_y with
+    # the pitch and roll lag).
+    nominal_at(params, state[SS_AX1], state[SS_AY1], out)
+    out[0] = out[0] / state[SS_GF]
+    out[1] = out[1] / state[SS_GR]
 
 
 class StiffnessEstimator:
@@ -383,13 +512,15 @@ class StiffnessEstimator:
     cf_nominal_nprad, cr_nominal_nprad : nominal axle stiffness [N/rad]
         (see :func:`nominal_axle_stiffness`).
     settings : StiffnessSettings.
+    tyre : the tyre type (for the load-scheduled nominal; None: constant nominal).
     """
 
     def __init__(self, vehicle: VehicleParams, cf_nominal_nprad: float, cr_nominal_nprad: float,
-                 settings: StiffnessSettings = StiffnessSettings()) -> None:
+                 settings: StiffnessSettings = StiffnessSettings(),
+                 tyre: TyreParams | None = None) -> None:
         self.settings = settings
         self.params = stiffness_estimator_params(vehicle, cf_nominal_nprad, cr_nominal_nprad,
-                                                 settings)
+                                                 settings, tyre)
         self.reset()
 
     def reset(self) -> None:
@@ -398,10 +529,11 @@ class StiffnessEstimator:
 
     def update(self, dt_s: float, yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
                speed_mps: float, de_y_mps: float = 0.0, e_psi_rad: float = 0.0,
-               lane_valid: bool = False) -> tuple[float, float]:
-        """Advance one step; returns the estimate (2C_f, 2C_r) [N/rad]."""
+               lane_valid: bool = False, ax_mps2: float = 0.0) -> tuple[float, float]:
+        """Advance one step; returns the estimate (2C_f, 2C_r) [N/rad] at the current loads."""
         stiffness_estimator_step(self.state, self.params, float(dt_s), float(yaw_rate_radps),
-                                 float(ay_mps2), float(steer_rad), float(speed_mps),
+                                 float(ay_mps2), float(ax_mps2), float(steer_rad),
+                                 float(speed_mps),
                                  float(de_y_mps), float(e_psi_rad), 1.0 if lane_valid else 0.0,
                                  self._out)
         return float(self._out[0]), float(self._out[1])

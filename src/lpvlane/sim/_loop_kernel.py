@@ -188,7 +188,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
         stiffness_estimator_step(stf_state, stf_params, dt, r_meas, aux[PK.A_AY],
-                                 xp[PK.S_DELTA], vx, xhat[1], xhat[2],
+                                 aux[PK.A_AX], xp[PK.S_DELTA], vx, xhat[1], xhat[2],
                                  1.0 if est_state[LS_INIT] > 0.5 else 0.0, c_est)
         cf_true = aux[PK.A_CF]
         cr_true = aux[PK.A_CR]

@@ -13,7 +13,7 @@ One control step
 ----------------
 1. lane camera frame (delayed by the camera's TRUE latency), IMU yaw rate;
 2. lane-state estimate, with latency compensation for the ASSUMED latency;
-3. axle-stiffness estimate from yaw rate, a_y, measured road-wheel angle, V_x and the lane
+3. axle-stiffness estimate from yaw rate, a_y, a_x, measured road-wheel angle, V_x and the lane
    estimate (always run, so every run reports its estimation error);
 4. scheduling vector ``theta = [V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]`` from the estimate
    (``scheduling = "estimated"``) or from the plant's true axle stiffness (``"true"``, with
@@ -248,7 +248,7 @@ def simulate(
     tau_a = assumed_latency_s(st)
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
-    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness)
+    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre)
     ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a)
           if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
@@ -310,7 +310,7 @@ def simulate(
 
             cf_est, cr_est = stiff.update(dt, r_meas, ro.ay_mps2, ro.steer_rad, vx,
                                           float(x_hat[1]), float(x_hat[2]),
-                                          est.state[LS_INIT] > 0.5)
+                                          est.state[LS_INIT] > 0.5, ro.ax_mps2)
             cf_true, cr_true = ro.cf_axle_nprad, ro.cr_axle_nprad
             if estimated:
                 cf, cr = cf_est, cr_est
