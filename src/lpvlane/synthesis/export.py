@@ -419,8 +419,7 @@ def _check_invariant(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
     numbers and the stated (speed range, kappa_max, a_y max); invariance LMIs in numpy over the
     certified set (product set if present and certified, else the vertices); the stated bounds
     are at least those implied by the stored Pz."""
-    from lpvlane.synthesis.invariant import (INVARIANT_TOL, _output_bounds,
-                                             check_bounded_invariant, curvature_disturbance_set)
+    from lpvlane.synthesis.invariant import curvature_disturbance_set
 
     inv = ctx.data.get("invariant")
     if not isinstance(inv, dict) or "lambda" not in inv:
@@ -437,9 +436,9 @@ def _check_invariant(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
             ay)
     except Exception as exc:  # noqa: BLE001 - malformed entry fails the check
         return [f"invariant: {exc}"]
-    if not lam > 0:
-        return [f"invariant.lambda = {lam!r}; allowed: > 0"]
     ps = ctx.product_set
+    if inv.get("vertex_set") == "physical set":
+        return _check_physical_invariant(ctx, inv, pz, lam, vr, km, lk, ay)
     if inv.get("vertex_set") == "residual product set":
         if ps is None:
             return ["invariant claims the residual product set, which is not certified"]
@@ -447,18 +446,72 @@ def _check_invariant(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
         gi, pairs = ps.gain_index, ps.pairs
     else:
         a, b, gi, pairs = ctx.A, ctx.B, None, None
-    mx = check_bounded_invariant(a, b, ctx.gains, pz, lam, dist, lk, ctx.state_scale, gi, pairs)
+    return _invariant_reasons("invariant", inv, a, b, ctx.gains, pz, lam, dist, lk,
+                              ctx.state_scale, gi, pairs)
+
+
+def _invariant_reasons(name: str, inv: dict, a, b, gains, pz, lam, dist, lk, state_scale,
+                       gi=None, pairs=None) -> list[str]:
+    """The invariance LMIs of one stored ellipsoid and its stated bounds, in numpy."""
+    from lpvlane.synthesis.invariant import INVARIANT_TOL, _output_bounds, check_bounded_invariant
+
+    if not lam > 0:
+        return [f"{name}.lambda = {lam!r}; allowed: > 0"]
+    mx = check_bounded_invariant(a, b, gains, pz, lam, dist, lk, state_scale, gi, pairs)
     out = []
     if not mx <= INVARIANT_TOL:
-        out.append(f"invariant LMIs fail: max eig {mx:.3e} > {INVARIANT_TOL:g}")
+        out.append(f"{name} LMIs fail: max eig {mx:.3e} > {INVARIANT_TOL:g}")
     try:
         qz = np.linalg.inv(0.5 * (pz + pz.T))
     except np.linalg.LinAlgError:
-        return out + ["invariant.Pz is singular"]
-    for key, val in _output_bounds(qz, ctx.gains, dist, lk).items():
+        return out + [f"{name}.Pz is singular"]
+    for key, val in _output_bounds(qz, gains, dist, lk).items():
         if not float(inv.get(key, -1.0)) >= val * (1.0 - 1e-9):
-            out.append(f"invariant.{key} = {inv.get(key)!r} below the bound of its own Pz "
+            out.append(f"{name}.{key} = {inv.get(key)!r} below the bound of its own Pz "
                        f"({val:.6g})")
+    return out
+
+
+def _check_physical_invariant(ctx: VerifyContext, inv: dict, pz, lam, vr, km, lk, ay
+                              ) -> list[str]:
+    """Physical-set ellipsoid (and every ``by_speed_cap`` entry): vertices rebuilt from the
+    stated speed range and stiffness polygon, models from the vehicle numbers, the gains as
+    the affine map of the stored simplex (or the one gain), then the LMIs and bounds."""
+    from lpvlane.synthesis.invariant import PhysicalSet, affine_gains, curvature_disturbance_set
+
+    d = ctx.data
+    try:
+        pset = PhysicalSet.from_dict(inv["parameter_set"])
+        if [float(v) for v in pset.speed_range_mps] != [float(v) for v in vr]:
+            return ["invariant.parameter_set speed range differs from invariant.speed_range_mps"]
+        wit = pset.witnesses
+        if wit is None or wit.shape[1] != 5 or not np.all(pset.contains(wit)):
+            return ["invariant.parameter_set.witnesses (the data rows at the extremes of V, "
+                    "2Cf + 2Cr, 2Cf - 2Cr) missing or outside the stated set"]
+        norm = d.get("normalization") or {}
+        multi = len(d["gains"]) > 1
+        sched = ((norm.get("offset"), norm.get("scale"), d.get("U_s"),
+                  d["polytope"]["vertices_eta"]) if multi else (None, None, None, None))
+        entries = [("invariant", inv, pset, pz, lam)]
+        for i, cap in enumerate(inv.get("by_speed_cap") or []):
+            sub = PhysicalSet((pset.speed_range_mps[0], float(cap["speed_max_mps"])),
+                              pset.stiffness_vertices_nprad, pset.n_tangents)
+            entries.append((f"invariant.by_speed_cap[{i}]", cap, sub,
+                            np.asarray(cap["Pz"], float).reshape(4, 4), float(cap["lambda"])))
+    except Exception as exc:  # noqa: BLE001 - malformed entry fails the check
+        return [f"invariant.parameter_set: {exc}"]
+    out = []
+    for name, entry, ps, p, lm in entries:
+        vt = ps.vertices_theta
+        a, b, _ = ctx.models(vt)
+        try:
+            k = affine_gains(ctx.gains, vt, *sched)
+        except Exception as exc:  # noqa: BLE001
+            return out + [f"{name}: gains not affine in theta ({exc})"]
+        dist = curvature_disturbance_set(
+            lambda v: model_from_numbers(ctx.vehicle, [v, 1.0, 1.0, 1.0, 1.0])[2],
+            ps.speed_range_mps, km, lk, ay)
+        out += _invariant_reasons(name, entry, a, b, k, p, lm, dist, lk, ctx.state_scale)
     return out
 
 

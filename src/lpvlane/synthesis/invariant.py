@@ -288,10 +288,14 @@ class BoundedInvariant:
     n_lmis: int
     solve_s: float
     set_name: str
+    parameter_set: dict | None = None
+    by_speed_cap: tuple = ()
 
     def as_dict(self) -> dict:
         d = self.disturbance
-        return {"kind": "bounded-disturbance LMI, min |e_y| extent", "level": 1.0,
+        extra = {} if self.parameter_set is None else {
+            "parameter_set": self.parameter_set, "by_speed_cap": list(self.by_speed_cap)}
+        return extra | {"kind": "bounded-disturbance LMI, min |e_y| extent", "level": 1.0,
                 "loop": "state feedback delta = K(eta) x on the lane-keeping model, without "
                         "curvature feed-forward (a feed-forward changes the disturbance)",
                 "coordinates": "z = [e_yL - L e_psi + (L^2/2) kappa, de_y, e_psi, r]",
@@ -324,11 +328,65 @@ def _output_bounds(qz: np.ndarray, gains: np.ndarray, dist: DisturbanceSet,
             "steer_max_rad": max(ext(k @ ti) + abs(k[0]) * c * km for k in kk)}
 
 
+class _DirectLMI:
+    """``min q_0`` s.t. ``G q + lam (H q + Cl) + Cw <= 0`` (blocks of size s) and
+    ``sum q_i basis_i >= 1e-9 I``, handed to Clarabel directly (PSD cones in its triangular
+    form): the CVXPY canonicalisation of some thousand small blocks costs more than the solves.
+    ``solve(lam)`` returns q, ``"infeasible"`` when Clarabel proves it, or None when it fails
+    otherwise (the CVXPY path is tried then)."""
+
+    def __init__(self, G, H, Cl, Cw, basis, nb: int, s: int) -> None:
+        from scipy import sparse
+
+        def svec_index(k: int) -> tuple[np.ndarray, np.ndarray]:
+            iu = [(i, j) for j in range(k) for i in range(j + 1)]  # upper, column-major
+            return (np.array([i * k + j for i, j in iu]),
+                    np.array([1.0 if i == j else np.sqrt(2.0) for i, j in iu]))
+
+        sel, wt = svec_index(s)
+        rows = (np.arange(nb)[:, None] * s * s + sel[None, :]).ravel()
+        w = np.tile(wt, nb)
+        self.G, self.H = G[rows] * w[:, None], H[rows] * w[:, None]
+        self.Cl, self.Cw = Cl[rows] * w, Cw[rows] * w
+        n = basis.shape[1]
+        qs, qw = svec_index(n)
+        bmat = basis.reshape(basis.shape[0], -1).T  # (n*n, nq)
+        self.Aq = -(bmat[qs] * qw[:, None])
+        self.bq = -1e-9 * np.eye(n).ravel()[qs] * qw
+        self.nq = basis.shape[0]
+        self.cones_s, self.nb, self.n = s, nb, n
+        self.P = sparse.csc_matrix((self.nq, self.nq))
+        self.c = np.zeros(self.nq)
+        self.c[0] = 1.0
+
+    def solve(self, lam: float) -> np.ndarray | str | None:
+        import clarabel
+        from scipy import sparse
+
+        a = sparse.csc_matrix(np.vstack([self.G + lam * self.H, self.Aq]))
+        b = np.concatenate([-(self.Cw + lam * self.Cl), self.bq])
+        cones = [clarabel.PSDTriangleConeT(self.cones_s)] * self.nb + [
+            clarabel.PSDTriangleConeT(self.n)]
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        try:
+            sol = clarabel.DefaultSolver(self.P, self.c, a, b, cones, st).solve()
+        except Exception:  # noqa: BLE001 - the CVXPY path decides then
+            return None
+        status = str(sol.status)
+        if "Infeasible" in status:
+            return "infeasible"
+        if status not in ("Solved", "AlmostSolved"):
+            return None
+        return np.asarray(sol.x, float).copy()
+
+
 def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
                       state_scale: np.ndarray, *, gain_index=None, pairs=None,
                       set_name: str = "", solvers: tuple[str, ...] = ("CLARABEL", "SCS"),
                       lam_range: tuple[float, float] = (0.1, 3.0), n_grid: int = 4,
-                      n_refine: int = 3) -> BoundedInvariant | None:
+                      n_refine: int = 3, parameter_set: "PhysicalSet | None" = None
+                      ) -> BoundedInvariant | None:
     """Invariant ellipsoid of smallest ``|e_y|`` extent for fixed gains (analysis LMI).
 
     For fixed ``lam``, with ``Qz = Pz^-1`` and the congruence ``diag(Qz, 1)``, the conditions
@@ -336,6 +394,7 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
     (pairwise sums as in the design, every disturbance vertex); ``min Qz[0, 0]`` is an SDP and
     ``lam`` is searched (log grid, then golden section; compiled once, lam a parameter). The
     result is re-checked in numpy in P form; None if no lam is feasible or the re-check fails.
+    ``parameter_set`` (the :class:`PhysicalSet` the vertices ``A, B`` come from) is recorded.
     """
     import time
     
@@ -378,20 +437,32 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
             c_rows.append(cl.ravel())
             w_rows.append(cw.ravel())
     nb = len(g_rows)
-    G = sparse.csr_matrix(np.vstack(g_rows))
-    H = sparse.csr_matrix(np.vstack(h_rows))
+    Gd, Hd = np.vstack(g_rows), np.vstack(h_rows)
     Cl = np.concatenate(c_rows)
     Cw = np.concatenate(w_rows)
-    big = G @ q + lam * (H @ q + Cl) + Cw
-    cons = [cp.reshape(big[k * s5 * s5:(k + 1) * s5 * s5], (s5, s5), order="C") << 0
-            for k in range(nb)]
-    qmat = cp.reshape(basis.reshape(nq, -1).T @ q, (n, n), order="C")
-    cons.append(qmat >> 1e-9 * np.eye(n))
-    prob = cp.Problem(cp.Minimize(q[0]), cons)  # q[0] = Q~[0, 0] = Qz[0, 0] / D_0^2
     t0 = time.perf_counter()
     last: dict[float, np.ndarray] = {}
+    direct = _DirectLMI(Gd, Hd, Cl, Cw, basis, nb, s5) if "CLARABEL" in solvers else None
+    prob = None
 
     def solve(lv: float) -> float:
+        nonlocal prob
+        if direct is not None:
+            x = direct.solve(float(lv))
+            if isinstance(x, str):
+                return np.inf
+            if x is not None:
+                last[float(lv)] = x
+                return float(x[0])
+        if prob is None:  # CVXPY with every solver of ``solvers`` (e.g. SCS) as the fallback
+            G = sparse.csr_matrix(Gd)
+            H = sparse.csr_matrix(Hd)
+            big = G @ q + lam * (H @ q + Cl) + Cw
+            cons = [cp.reshape(big[k * s5 * s5:(k + 1) * s5 * s5], (s5, s5), order="C") << 0
+                    for k in range(nb)]
+            qmat = cp.reshape(basis.reshape(nq, -1).T @ q, (n, n), order="C")
+            cons.append(qmat >> 1e-9 * np.eye(n))
+            prob = cp.Problem(cp.Minimize(q[0]), cons)  # q[0] = Q~[0, 0] = Qz[0, 0] / D_0^2
         lam.value = float(lv)
         if solve_first(prob, solvers) not in ("optimal", "inaccurate"):
             return np.inf
@@ -436,4 +507,196 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
     bounds = _output_bounds(qz, gains, dist, lookahead_m)
     return BoundedInvariant(Pz=pz, lam=float(best_l), disturbance=dist, max_eig=max_eig,
                             n_lmis=nb, solve_s=time.perf_counter() - t0, set_name=set_name,
-                            **bounds)
+                            parameter_set=None if parameter_set is None
+                            else parameter_set.as_dict(), **bounds)
+
+
+# ----------------------------------------------------------------------------- physical set
+# The residual product set (and even the eta simplex alone) reaches far outside the physics:
+# its vertices have V_x of 6 and 38 m/s and stiffness combinations no tyre produces, and the
+# invariant ellipsoid must hold there too. The lane-keeping theta is a bilinear function of
+# the physical parameters, theta = [V, 2Cf, 2Cf u, 2Cr, 2Cr u] with u = 1/V, so with (V, u) in
+# a polygon around the curve u = 1/V and (2Cf, 2Cr) in a polygon, theta is exactly in the
+# convex hull of the products of the vertices (bilinear interpolation). With gains affine in
+# eta (simplex coordinates, extended affinely beyond the simplex) the closed loop is quadratic
+# in those product weights: the pairwise relaxation over the physical vertices certifies every
+# theta of the physical set whose eta is in the simplex (where the online gain is that affine
+# map).
+
+#: Each side of the stiffness parallelogram (axle-stiffness sum and difference) is widened by
+#: this fraction of the mean axle-stiffness sum: lateral load transfer at the roll-limited a_y
+#: lowers the sum below the collected data (interchange: 1.1 % below the data's minimum).
+STIFFNESS_MARGIN_REL: float = 0.02
+#: Tangent points of u = 1/V (geometric in V, both ends included) for the (V, u) polygon.
+N_TANGENTS: int = 2
+#: Speed caps [km/h] with their own ellipsoid (runs whose speed stays below a cap are covered
+#: by the tighter bound; 80 km/h = the default speed plan's cruise speed); each cap is widened
+#: by :data:`SPEED_CAP_MARGIN` for tracking.
+DEFAULT_SPEED_CAPS_KPH: tuple[float, ...] = (80.0,)
+#: Relative widening of a speed cap (the speed controller overshoots its target slightly).
+SPEED_CAP_MARGIN: float = 0.02
+#: Relative tolerance of the membership test of :class:`PhysicalSet`.
+PHYSICAL_TOL: float = 1e-9
+
+
+def speed_polygon(speed_range_mps: tuple[float, float], n_tangents: int = N_TANGENTS
+                  ) -> np.ndarray:
+    """(n_tangents + 1, 2) vertices ``(V, u)`` of a polygon containing ``u = 1/V`` on the
+    speed range: the secant (above the convex curve) and the tangents at ``n_tangents``
+    geometric speeds (below it), whose neighbours meet at ``V = 2ab/(a+b), u = 2/(a+b)``."""
+    vlo, vhi = float(speed_range_mps[0]), float(speed_range_mps[1])
+    if not 0 < vlo < vhi:
+        raise ParameterError("speed_range_mps", speed_range_mps, "0 < low < high")
+    if int(n_tangents) < 2:
+        raise ParameterError("n_tangents", n_tangents, ">= 2")
+    t = np.geomspace(vlo, vhi, int(n_tangents))
+    mid = [(2 * a * b / (a + b), 2 / (a + b)) for a, b in zip(t[:-1], t[1:])]
+    return np.array([(vlo, 1 / vlo)] + mid + [(vhi, 1 / vhi)])
+
+
+@dataclass(frozen=True)
+class PhysicalSet:
+    """``V in speed_range_mps`` and ``(2Cf, 2Cr)`` in the convex polygon
+    ``stiffness_vertices_nprad`` (k, 2): the physical parameters the invariant bound holds for.
+
+    ``vertices_theta`` ((n_tangents + 1) k, 5) contains every theta of the set in its convex
+    hull (bilinear interpolation, see the section comment).
+    """
+
+    speed_range_mps: tuple[float, float]
+    stiffness_vertices_nprad: np.ndarray
+    n_tangents: int = N_TANGENTS
+    stiffness_margin_rel: float | None = None
+    witnesses: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        sv = np.atleast_2d(np.asarray(self.stiffness_vertices_nprad, float))
+        if sv.ndim != 2 or sv.shape[1] != 2 or sv.shape[0] < 1 or not np.all(sv > 0):
+            raise ParameterError("stiffness_vertices_nprad", sv.tolist(),
+                                 "(k, 2) positive axle stiffnesses [N/rad]")
+        speed_polygon(self.speed_range_mps, self.n_tangents)  # validates
+        object.__setattr__(self, "stiffness_vertices_nprad", sv)
+        object.__setattr__(self, "speed_range_mps",
+                           (float(self.speed_range_mps[0]), float(self.speed_range_mps[1])))
+
+    @property
+    def vertices_theta(self) -> np.ndarray:
+        vu = speed_polygon(self.speed_range_mps, self.n_tangents)
+        return np.array([[v, cf, cf * u, cr, cr * u] for v, u in vu
+                         for cf, cr in self.stiffness_vertices_nprad])
+
+    def contains(self, theta: np.ndarray, tol: float = PHYSICAL_TOL) -> np.ndarray:
+        """Mask of physical theta rows (N, 5) in the set (V range and stiffness polygon)."""
+        th = np.atleast_2d(np.asarray(theta, float))
+        vlo, vhi = self.speed_range_mps
+        ok = (th[:, 0] >= vlo * (1 - tol)) & (th[:, 0] <= vhi * (1 + tol))
+        sv = self.stiffness_vertices_nprad
+        c = th[:, [1, 3]]
+        sc = float(np.abs(sv).max())
+        if sv.shape[0] >= 3:
+            from scipy.spatial import ConvexHull
+
+            eq = ConvexHull(sv).equations
+            return ok & np.all((c @ eq[:, :2].T + eq[:, 2]) <= tol * sc, axis=1)
+        d = sv[-1] - sv[0]  # a segment (or a point: d = 0)
+        s = np.clip(((c - sv[0]) @ d) / max(float(d @ d), 1e-300), 0.0, 1.0)
+        return ok & (np.linalg.norm(c - (sv[0] + s[:, None] * d), axis=1) <= tol * sc)
+
+    def as_dict(self) -> dict:
+        return {"kind": "physical", "speed_range_mps": list(self.speed_range_mps),
+                "stiffness_vertices_nprad": self.stiffness_vertices_nprad.tolist(),
+                "n_tangents": int(self.n_tangents),
+                "stiffness_margin_rel": self.stiffness_margin_rel,
+                "n_vertices": int(self.vertices_theta.shape[0]),
+                "witnesses": None if self.witnesses is None
+                else np.asarray(self.witnesses, float).tolist(),
+                "statement": "V_x in speed_range_mps and (2C_f, 2C_r) in the polygon "
+                             "stiffness_vertices_nprad, with eta = U_s' N(theta) in the "
+                             "controller's simplex (where the scheduled gain is affine)"}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PhysicalSet":
+        try:
+            return cls(tuple(float(v) for v in d["speed_range_mps"]),
+                       np.asarray(d["stiffness_vertices_nprad"], float),
+                       int(d.get("n_tangents", N_TANGENTS)), d.get("stiffness_margin_rel"),
+                       None if d.get("witnesses") is None
+                       else np.atleast_2d(np.asarray(d["witnesses"], float)))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParameterError("invariant.parameter_set", f"{type(exc).__name__}: {exc}",
+                                 "keys speed_range_mps, stiffness_vertices_nprad, "
+                                 "n_tangents") from None
+
+
+def physical_set(theta: np.ndarray, speed_range_mps: tuple[float, float] | None = None,
+                 stiffness_margin_rel: float = STIFFNESS_MARGIN_REL,
+                 n_tangents: int = N_TANGENTS) -> PhysicalSet:
+    """The :class:`PhysicalSet` of collected lane-keeping data ``theta`` (N, 5): the data's
+    speed range (or ``speed_range_mps``) and the parallelogram of the data's axle-stiffness
+    sum ``2Cf + 2Cr`` and difference ``2Cf - 2Cr``, each side widened by
+    ``stiffness_margin_rel`` times the mean sum."""
+    th = np.atleast_2d(np.asarray(theta, float))
+    if th.ndim != 2 or th.shape[1] != 5 or th.shape[0] < 1:
+        raise ParameterError("theta shape", th.shape, "(N >= 1, 5) lane-keeping theta")
+    from lpvlane.validation import check_range
+
+    check_range("stiffness_margin_rel", stiffness_margin_rel, 0.0, 1.0, context="physical_set")
+    vr = speed_range_mps or (float(th[:, 0].min()), float(th[:, 0].max()))
+    s, d = th[:, 1] + th[:, 3], th[:, 1] - th[:, 3]
+    pad = stiffness_margin_rel * float(s.mean()) + 1e-9 * float(s.mean())
+    s0, s1, d0, d1 = s.min() - pad, s.max() + pad, d.min() - pad, d.max() + pad
+    sv = np.array([((a + b) / 2, (a - b) / 2) for a, b in ((s0, d0), (s0, d1), (s1, d1),
+                                                           (s1, d0))])
+    cols = np.stack([th[:, 0], s, d], axis=1)
+    idx = sorted(set(np.argmin(cols, axis=0).tolist()) | set(np.argmax(cols, axis=0).tolist()))
+    if speed_range_mps is not None:  # the speed extremes are then the stated range
+        idx = [i for i in idx if vr[0] <= th[i, 0] <= vr[1]]
+    return PhysicalSet(vr, sv, n_tangents, float(stiffness_margin_rel), th[idx])
+
+
+def affine_gains(gains: np.ndarray, theta: np.ndarray, offset=None, scale=None, U_s=None,
+                 vertices_eta=None) -> np.ndarray:
+    """The scheduled gain as an affine function of theta, (N, 1, n).
+
+    ``K(theta) = sum_p xi_p K_p`` with the raw simplex coordinates ``xi`` of ``eta = U_s'
+    (theta - offset) / scale`` (negative outside the simplex: the affine extension, equal to
+    the online gain wherever eta is in the simplex). One gain (lti): that gain everywhere.
+    """
+    from lpvlane.lpv.polytope import Simplex, polytope_from_vertices
+
+    k = np.asarray(gains, float)
+    k = k.reshape(k.shape[0], 1, -1)
+    th = np.atleast_2d(np.asarray(theta, float))
+    if vertices_eta is None or k.shape[0] == 1:
+        return np.repeat(k[:1], th.shape[0], axis=0)
+    poly = polytope_from_vertices(np.asarray(vertices_eta, float))
+    if not isinstance(poly, Simplex):
+        raise ParameterError("polytope", type(poly).__name__,
+                             "a simplex (the gain is affine in eta only on a simplex)")
+    eta = ((th - np.asarray(offset, float)) / np.asarray(scale, float)) @ np.asarray(U_s, float)
+    return np.einsum("np,pij->nij", poly.coords_raw(eta), k)
+
+
+def eta_in_simplex(theta: np.ndarray, offset, scale, U_s, vertices_eta,
+                   tol: float = 1e-9) -> np.ndarray:
+    """Mask of theta rows whose eta lies in the controller's simplex (all True for lti)."""
+    from lpvlane.lpv.polytope import polytope_from_vertices
+
+    th = np.atleast_2d(np.asarray(theta, float))
+    if vertices_eta is None:
+        return np.ones(th.shape[0], bool)
+    eta = ((th - np.asarray(offset, float)) / np.asarray(scale, float)) @ np.asarray(U_s, float)
+    return polytope_from_vertices(np.asarray(vertices_eta, float)).contains(eta, tol)
+
+
+def disturbance_in_set(speed_mps: np.ndarray, kappa_1pm: np.ndarray,
+                       speed_range_mps: tuple[float, float], kappa_max_1pm: float,
+                       ay_max_mps2: float | None, tol: float = 1e-9) -> np.ndarray:
+    """Mask of samples (V, kappa) inside the disturbance set of :class:`DisturbanceSet`."""
+    v = np.asarray(speed_mps, float)
+    k = np.abs(np.asarray(kappa_1pm, float))
+    vlo, vhi = speed_range_mps
+    ok = (v >= vlo * (1 - tol)) & (v <= vhi * (1 + tol)) & (k <= kappa_max_1pm * (1 + tol))
+    if ay_max_mps2 is not None:
+        ok &= v**2 * k <= ay_max_mps2 * (1 + tol)
+    return ok

@@ -652,20 +652,99 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
     return design.extra
 
 
+def scheduling_of(design, reduction: dict | None):
+    """``(offset, scale, U_s, vertices_eta)`` of a design's online scheduling (what
+    :class:`~lpvlane.synthesis.export.OnlineController` does), all None for one gain; None when
+    the gain is not affine in theta (a box polytope: multilinear coordinates)."""
+    from lpvlane.lpv.polytope import Simplex, polytope_from_vertices
+
+    k = np.asarray(design.gains)
+    if design.vertices_eta is None or k.shape[0] == 1:
+        return (None, None, None, None)
+    if not isinstance(polytope_from_vertices(np.asarray(design.vertices_eta, float)), Simplex):
+        return None
+    extra = getattr(design, "extra", {}) or {}
+    norm = extra.get("normalization") or (reduction or {}).get("normalization")
+    us = extra.get("U_s") if extra.get("U_s") is not None else (reduction or {}).get("U_s")
+    if norm is None or us is None:
+        return None
+    n = Normalization.from_dict(norm) if isinstance(norm, dict) else norm
+    return (n.offset, n.scale, np.asarray(us, float), np.asarray(design.vertices_eta, float))
+
+
+def physical_invariant(A_of, gains, sched, theta: np.ndarray, e_of_speed,
+                       kappa_max_1pm: float, ay_max_mps2: float | None, lookahead_m: float,
+                       state_scale, speed_range_mps: tuple[float, float] | None = None,
+                       speed_caps_kph: tuple[float, ...] = (), **kw):
+    """Bounded invariant ellipsoid over the :class:`~lpvlane.synthesis.invariant.PhysicalSet`
+    of the data (and one per speed cap below the data's top speed, ``by_speed_cap``).
+
+    ``A_of(theta) -> (A, B)`` evaluates the model; ``sched`` is :func:`scheduling_of`'s tuple.
+    Returns a :class:`~lpvlane.synthesis.invariant.BoundedInvariant` or None.
+    """
+    from dataclasses import replace
+
+    from lpvlane.synthesis.invariant import (SPEED_CAP_MARGIN, PhysicalSet, affine_gains,
+                                             bounded_invariant, curvature_disturbance_set,
+                                             physical_set)
+
+    pset = physical_set(theta, speed_range_mps)
+    # One gain: the closed loop is affine in theta, the vertex conditions suffice; scheduled
+    # gains: pairwise over all vertices (the loop is quadratic in the product weights).
+    nv = pset.vertices_theta.shape[0]
+    pairs = [(i, i) for i in range(nv)] if sched[3] is None else None
+
+    def one(ps: PhysicalSet, **kw2):
+        vt = ps.vertices_theta
+        A, B = A_of(vt)
+        k = affine_gains(gains, vt, *sched)
+        dist = curvature_disturbance_set(e_of_speed, ps.speed_range_mps, kappa_max_1pm,
+                                         lookahead_m, ay_max_mps2)
+        return bounded_invariant(A, B, k, dist, lookahead_m, state_scale, set_name="physical set",
+                                 parameter_set=ps, pairs=pairs, **(kw | kw2))
+
+    main = one(pset)
+    if main is None:
+        return None
+    caps = []
+    vlo, vhi = pset.speed_range_mps
+    for kph in speed_caps_kph:
+        vcap = float(kph) / 3.6 * (1.0 + SPEED_CAP_MARGIN)
+        if not vlo < vcap < vhi:
+            continue
+        # multiplier searched near the full set's (it moves little with the speed range)
+        sub = one(PhysicalSet((vlo, vcap), pset.stiffness_vertices_nprad, pset.n_tangents,
+                              pset.stiffness_margin_rel),
+                  lam_range=(main.lam / 1.5, main.lam * 1.5), n_grid=3, n_refine=1)
+        if sub is not None:
+            caps.append({"speed_max_mps": vcap, "speed_cap_kph": float(kph),
+                         "Pz": sub.Pz.tolist(), "lambda": sub.lam, "e_y_max_m": sub.e_y_max_m,
+                         "e_yL_max_m": sub.e_yL_max_m, "e_psi_max_rad": sub.e_psi_max_rad,
+                         "steer_max_rad": sub.steer_max_rad, "max_eig": sub.max_eig,
+                         "n_lmis": sub.n_lmis, "solve_s": sub.solve_s})
+    return replace(main, by_speed_cap=tuple(caps))
+
+
 def attach_invariant(design, lpv, theta: np.ndarray | None, kappa_max_1pm: float,
-                     ay_max_mps2: float | None, speed_range_mps: tuple[float, float] | None = None):
+                     ay_max_mps2: float | None, speed_range_mps: tuple[float, float] | None = None,
+                     *, reduction: dict | None = None,
+                     speed_caps_kph: tuple[float, ...] | None = None):
     """Bounded-disturbance invariant ellipsoid of smallest |e_y| for a design (analysis LMI).
 
-    Over the certified product set when :func:`attach_certificates` found one (the bound then
-    holds for the real vehicle while theta stays in the certified set), else over the design's
-    own vertices (``set_name`` says which). The disturbance set is built from the model's
-    B_phi (:func:`lpvlane.synthesis.invariant.curvature_disturbance_set`) with the data's
-    speed range (or ``speed_range_mps``), ``kappa_max_1pm`` and, when given, the roll-limited
-    lateral acceleration ``ay_max_mps2``. Stored as ``design.extra["bounded_invariant"]``
-    (None if infeasible); lpv-full (32 vertices, 528 pair LMIs per disturbance vertex) is
-    skipped (too slow for the default run).
+    Over the physical set of the data (:func:`physical_invariant`: speed range, stiffness
+    parallelogram, eta in the simplex) whenever the scheduled gain is affine in theta (simplex
+    polytope or one gain); otherwise over the certified product set when
+    :func:`attach_certificates` found one, else over the design's own vertices (``set_name``
+    says which). The disturbance set is built from the model's B_phi
+    (:func:`lpvlane.synthesis.invariant.curvature_disturbance_set`) with the data's speed range
+    (or ``speed_range_mps``), ``kappa_max_1pm`` and, when given, the roll-limited lateral
+    acceleration ``ay_max_mps2``. ``speed_caps_kph`` (default
+    :data:`~lpvlane.synthesis.invariant.DEFAULT_SPEED_CAPS_KPH`) adds one ellipsoid per cap.
+    Stored as ``design.extra["bounded_invariant"]`` (None if infeasible); lpv-full (32
+    vertices, 528 pair LMIs per disturbance vertex) is skipped (too slow for the default run).
     """
-    from lpvlane.synthesis.invariant import bounded_invariant, curvature_disturbance_set
+    from lpvlane.synthesis.invariant import (DEFAULT_SPEED_CAPS_KPH, bounded_invariant,
+                                             curvature_disturbance_set)
 
     if design.kind.startswith("lpv-full") or theta is None:
         return None
@@ -678,6 +757,16 @@ def attach_invariant(design, lpv, theta: np.ndarray | None, kappa_max_1pm: float
         t[0] = v
         return lpv.evaluate(t)[2]
 
+    sched = scheduling_of(design, reduction)
+    if sched is not None and th.shape[1] == 5:
+        caps = DEFAULT_SPEED_CAPS_KPH if speed_caps_kph is None else speed_caps_kph
+        inv = physical_invariant(lambda vt: lpv.evaluate(vt)[:2], design.gains, sched, th,
+                                 e_of_speed, kappa_max_1pm, ay_max_mps2, lk,
+                                 design.settings.state_scale, vr, caps, lam_range=(0.3, 3.0),
+                                 n_grid=3, n_refine=2)
+        if inv is not None:
+            design.extra["bounded_invariant"] = inv
+            return inv
     dist = curvature_disturbance_set(e_of_speed, vr, kappa_max_1pm, lk, ay_max_mps2)
     ps = design.extra.get("product_set")
     if ps is not None:
@@ -726,7 +815,7 @@ def design_certified(kind: str, reduction: dict, lpv, settings, theta: np.ndarra
         raise CertificateError(f"{kind}: the numpy re-check of the synthesis constraints "
                                f"fails: {'; '.join(d.certificate.reasons)}")
     if invariant and d.certified:
-        attach_invariant(d, lpv, theta, km, ay_max_mps2)
+        attach_invariant(d, lpv, theta, km, ay_max_mps2, reduction=reduction)
     return d
 
 
@@ -752,3 +841,89 @@ def run_coverage(controller, res) -> dict:
             "design point" if data.get("U_s") is None else "eta polytope at zeta = 0")
     return {"coverage": float(frac), "left_certified_set": bool(not frac >= 1.0),
             "certified_set": kind}
+
+
+def run_invariant_check(controller, res) -> dict:
+    """The certified lane bound that applies to one run, and the run against it.
+
+    The run is *inside the invariant's set* when every sample's plant theta (``vx_mps``,
+    ``cf_axle_nprad``, ``cr_axle_nprad``) is in the parameter set (physical set with eta in the
+    simplex, or the residual product set), every ``(vx_mps, kappa_road_1pm)`` is in the
+    disturbance set, and the first state is inside the ellipsoid. The bound is the tightest
+    stored ellipsoid (main or ``by_speed_cap``) whose set contains the run.
+
+    Returns ``{"ey_bound_m", "eyl_bound_m", "steer_bound_rad", "speed_cap_kph", "in_set",
+    "why_outside", "ey_sim_max_m", "eyl_sim_max_m", "steer_sim_max_rad", "exceeded",
+    "ey_bound_over_sim"}`` (bounds None without a bounded invariant).
+    """
+    from lpvlane.synthesis.export import read_controller_json
+    from lpvlane.synthesis.invariant import (PhysicalSet, disturbance_in_set, eta_in_simplex,
+                                             lookahead_transform)
+    from lpvlane.vehicle.lateral import theta_from
+
+    data = read_controller_json(getattr(controller, "data", controller))
+    inv = data.get("invariant") or {}
+    col = {k: np.asarray(res[k], float) for k in ("vx_mps", "cf_axle_nprad", "cr_axle_nprad",
+                                                   "kappa_road_1pm", "e_y_m", "e_yL_m",
+                                                   "steer_rad")}
+    out = {"ey_sim_max_m": float(np.max(np.abs(col["e_y_m"]))),
+           "eyl_sim_max_m": float(np.max(np.abs(col["e_yL_m"]))),
+           "steer_sim_max_rad": float(np.max(np.abs(col["steer_rad"]))),
+           "ey_bound_m": None, "eyl_bound_m": None, "steer_bound_rad": None,
+           "speed_cap_kph": None, "in_set": False, "why_outside": [], "exceeded": None,
+           "ey_bound_over_sim": None}
+    if "lambda" not in inv:
+        out["why_outside"].append("no bounded-disturbance invariant")
+        return out
+    veh = data["vehicle"]
+    lk = float(veh["lookahead_m"])
+    vx = col["vx_mps"]
+    if np.any(vx <= 0):
+        out["why_outside"].append("speed <= 0")
+        return out
+    th = theta_from(vx, col["cf_axle_nprad"], col["cr_axle_nprad"])
+    entries = [(inv, tuple(inv["speed_range_mps"]), None)]
+    if inv.get("vertex_set") == "physical set":
+        pset = PhysicalSet.from_dict(inv["parameter_set"])
+        norm = data.get("normalization") or {}
+        if len(data["gains"]) > 1 and not np.all(eta_in_simplex(
+                th, norm.get("offset"), norm.get("scale"), data.get("U_s"),
+                data["polytope"]["vertices_eta"])):
+            out["why_outside"].append("eta leaves the simplex")
+        # speed: checked per ellipsoid below (each has its own range)
+        th_v = np.column_stack([np.clip(vx, *pset.speed_range_mps), th[:, 1:]])
+        if not np.all(pset.contains(th_v)):
+            out["why_outside"].append("axle stiffness outside the physical set")
+        entries += [(c, (pset.speed_range_mps[0], float(c["speed_max_mps"])), c["speed_cap_kph"])
+                    for c in inv.get("by_speed_cap") or []]
+    elif inv.get("vertex_set") == "residual product set":
+        if not coverage_of(data, th) >= 1.0:
+            out["why_outside"].append("theta leaves the residual product set")
+    else:
+        out["why_outside"].append(f"invariant over '{inv.get('vertex_set')}' only")
+    km = float(inv["kappa_max_1pm"])
+    ay = None if inv.get("ay_max_mps2") is None else float(inv["ay_max_mps2"])
+    x0 = np.array([res["e_yL_m"][0], res["de_y_mps"][0], res["e_psi_rad"][0],
+                   res["yaw_rate_radps"][0]], float)
+    z0 = lookahead_transform(lk) @ x0 + np.array([0.5 * lk**2 * col["kappa_road_1pm"][0], 0, 0,
+                                                  0])
+    best = None
+    for entry, vr, cap in entries:
+        pz = np.asarray(entry["Pz"], float).reshape(4, 4)
+        ok = bool(np.all(disturbance_in_set(vx, col["kappa_road_1pm"], vr, km, ay))) and float(
+            z0 @ pz @ z0) <= 1.0
+        if ok and (best is None or entry["e_y_max_m"] < best[0]["e_y_max_m"]):
+            best = (entry, cap)
+    if best is None:
+        out["why_outside"].append("speed, curvature or initial state outside every "
+                                  "disturbance set")
+        best = (inv, None)
+    entry, cap = best
+    out.update(ey_bound_m=float(entry["e_y_max_m"]), eyl_bound_m=float(entry["e_yL_max_m"]),
+               steer_bound_rad=float(entry["steer_max_rad"]), speed_cap_kph=cap)
+    out["in_set"] = not out["why_outside"]
+    out["exceeded"] = bool(out["ey_sim_max_m"] > out["ey_bound_m"]
+                           or out["eyl_sim_max_m"] > out["eyl_bound_m"]
+                           or out["steer_sim_max_rad"] > out["steer_bound_rad"])
+    out["ey_bound_over_sim"] = out["ey_bound_m"] / max(out["ey_sim_max_m"], 1e-300)
+    return out
