@@ -489,9 +489,10 @@ def _check_physical_invariant(ctx: VerifyContext, inv: dict, pz, lam, vr, km, lk
             return ["invariant.parameter_set.witnesses (the data rows at the extremes of V, "
                     "2Cf + 2Cr, 2Cf - 2Cr) missing or outside the stated set"]
         norm = d.get("normalization") or {}
-        multi = len(d["gains"]) > 1
-        sched = ((norm.get("offset"), norm.get("scale"), d.get("U_s"),
-                  d["polytope"]["vertices_eta"]) if multi else (None, None, None, None))
+        k = np.asarray(d["gains"], float)
+        sched = ((None, None, None, None) if np.all(k == k[:1]) else
+                 (norm.get("offset"), norm.get("scale"), d.get("U_s"),
+                  d["polytope"]["vertices_eta"]))
         entries = [("invariant", inv, pset, pz, lam)]
         for i, cap in enumerate(inv.get("by_speed_cap") or []):
             sub = PhysicalSet((pset.speed_range_mps[0], float(cap["speed_max_mps"])),

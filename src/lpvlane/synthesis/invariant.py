@@ -667,7 +667,7 @@ def affine_gains(gains: np.ndarray, theta: np.ndarray, offset=None, scale=None, 
     k = np.asarray(gains, float)
     k = k.reshape(k.shape[0], 1, -1)
     th = np.atleast_2d(np.asarray(theta, float))
-    if vertices_eta is None or k.shape[0] == 1:
+    if vertices_eta is None or np.all(k == k[:1]):
         return np.repeat(k[:1], th.shape[0], axis=0)
     poly = polytope_from_vertices(np.asarray(vertices_eta, float))
     if not isinstance(poly, Simplex):

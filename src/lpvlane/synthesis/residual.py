@@ -658,8 +658,8 @@ def scheduling_of(design, reduction: dict | None):
     the gain is not affine in theta (a box polytope: multilinear coordinates)."""
     from lpvlane.lpv.polytope import Simplex, polytope_from_vertices
 
-    k = np.asarray(design.gains)
-    if design.vertices_eta is None or k.shape[0] == 1:
+    k = np.asarray(design.gains, float)
+    if design.vertices_eta is None or np.all(k == k[:1]):  # one gain (lti, lti-robust)
         return (None, None, None, None)
     if not isinstance(polytope_from_vertices(np.asarray(design.vertices_eta, float)), Simplex):
         return None
@@ -668,8 +668,12 @@ def scheduling_of(design, reduction: dict | None):
     us = extra.get("U_s") if extra.get("U_s") is not None else (reduction or {}).get("U_s")
     if norm is None or us is None:
         return None
-    n = Normalization.from_dict(norm) if isinstance(norm, dict) else norm
-    return (n.offset, n.scale, np.asarray(us, float), np.asarray(design.vertices_eta, float))
+    off, sc = ((norm.get("offset"), norm.get("scale")) if isinstance(norm, dict)
+               else (norm.offset, norm.scale))  # any affine map (lqr-scheduled: a speed line)
+    if off is None or sc is None:
+        return None
+    return (np.asarray(off, float), np.asarray(sc, float), np.asarray(us, float),
+            np.asarray(design.vertices_eta, float))
 
 
 def physical_invariant(A_of, gains, sched, theta: np.ndarray, e_of_speed,
@@ -715,7 +719,7 @@ def physical_invariant(A_of, gains, sched, theta: np.ndarray, e_of_speed,
         # multiplier searched near the full set's (it moves little with the speed range)
         sub = one(PhysicalSet((vlo, vcap), pset.stiffness_vertices_nprad, pset.n_tangents,
                               pset.stiffness_margin_rel),
-                  lam_range=(main.lam / 1.5, main.lam * 1.5), n_grid=3, n_refine=1)
+                  lam_range=(main.lam / 1.5, main.lam * 1.5), n_grid=3, n_refine=0)
         if sub is not None:
             caps.append({"speed_max_mps": vcap, "speed_cap_kph": float(kph),
                          "Pz": sub.Pz.tolist(), "lambda": sub.lam, "e_y_max_m": sub.e_y_max_m,
@@ -763,7 +767,7 @@ def attach_invariant(design, lpv, theta: np.ndarray | None, kappa_max_1pm: float
         inv = physical_invariant(lambda vt: lpv.evaluate(vt)[:2], design.gains, sched, th,
                                  e_of_speed, kappa_max_1pm, ay_max_mps2, lk,
                                  design.settings.state_scale, vr, caps, lam_range=(0.3, 3.0),
-                                 n_grid=3, n_refine=2)
+                                 n_grid=3, n_refine=1)
         if inv is not None:
             design.extra["bounded_invariant"] = inv
             return inv
@@ -843,6 +847,11 @@ def run_coverage(controller, res) -> dict:
             "certified_set": kind}
 
 
+def _one_gain(gains) -> bool:
+    k = np.asarray(gains, float)
+    return bool(np.all(k == k[:1]))
+
+
 def run_invariant_check(controller, res) -> dict:
     """The certified lane bound that applies to one run, and the run against it.
 
@@ -886,7 +895,7 @@ def run_invariant_check(controller, res) -> dict:
     if inv.get("vertex_set") == "physical set":
         pset = PhysicalSet.from_dict(inv["parameter_set"])
         norm = data.get("normalization") or {}
-        if len(data["gains"]) > 1 and not np.all(eta_in_simplex(
+        if not _one_gain(data["gains"]) and not np.all(eta_in_simplex(
                 th, norm.get("offset"), norm.get("scale"), data.get("U_s"),
                 data["polytope"]["vertices_eta"])):
             out["why_outside"].append("eta leaves the simplex")
