@@ -3,6 +3,8 @@ paths in the set never leave it) and the numpy re-check of a stored bound."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,131 @@ def test_recheck_rejects_a_shrunk_ellipsoid(case):
     bad = check_bounded_invariant(*args, 4.0 * case["inv"].Pz, case["inv"].lam,
                                   case["dist"], case["lk"], case["s"].state_scale, **kw)
     assert bad > 1e-9
+
+
+# ----------------------------------------------------------------------------- physical set
+@pytest.fixture(scope="module")
+def phys():
+    """Gains scheduled on eta = V over the 1-simplex [14, 26] m/s, physical set V in that
+    range and (2Cf, 2Cr) on a segment: 3 x 2 vertices, 21 pair conditions."""
+    from lpvlane.synthesis.invariant import PhysicalSet, affine_gains
+
+    veh = load_vehicle("bmw_320i")
+    lpv = lane_keeping_lpv(veh)
+    lk = veh.lookahead_m
+    s = SynthesisSettings()
+    vt = theta_from(np.array(V_RANGE), np.array([72e3, 72e3]), np.array([59e3, 59e3]))
+    gains = np.concatenate([design_lti(lpv, t, s, kappa_max=None, with_alpha_max=False).gains
+                            for t in vt])
+    sched = (np.zeros(5), np.ones(5), np.eye(5)[:, :1], np.array([[V_RANGE[0]], [V_RANGE[1]]]))
+    pset = PhysicalSet(V_RANGE, np.array([[70e3, 61e3], [74e3, 57e3]]),
+                       witnesses=theta_from(np.array(V_RANGE), np.array([70e3, 74e3]),
+                                            np.array([61e3, 57e3])))
+    verts = pset.vertices_theta
+    A, B, _ = lpv.evaluate(verts)
+
+    def e_of(v):
+        t = np.zeros(5)
+        t[0] = v
+        return lpv.evaluate(t)[2]
+
+    dist = curvature_disturbance_set(e_of, V_RANGE, KAPPA_MAX, lk, AY_MAX)
+    inv = bounded_invariant(A, B, affine_gains(gains, verts, *sched), dist, lk, s.state_scale,
+                            parameter_set=pset, set_name="physical set", n_grid=3, n_refine=0)
+    assert inv is not None and inv.n_lmis == 21 * dist.vertices.shape[0]
+    return {"lpv": lpv, "veh": veh, "gains": gains, "sched": sched, "pset": pset, "inv": inv,
+            "lk": lk, "e_of": e_of, "s": s}
+
+
+def test_physical_vertices_contain_every_physical_theta(phys):
+    from scipy.optimize import linprog
+
+    from lpvlane.synthesis.invariant import speed_polygon
+
+    vu = speed_polygon((11.0, 30.0), 3)
+    assert vu.shape == (4, 2) and np.allclose(vu[[0, -1], 1], 1 / vu[[0, -1], 0])
+    verts = phys["pset"].vertices_theta
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        lam = rng.uniform()
+        th = theta_from(rng.uniform(*V_RANGE), *(lam * np.array([70e3, 61e3])
+                                                  + (1 - lam) * np.array([74e3, 57e3])))
+        assert phys["pset"].contains(th[None])[0]
+        sc = np.abs(verts).max(axis=0)
+        res = linprog(np.zeros(len(verts)), A_eq=np.vstack([(verts / sc).T, np.ones(len(verts))]),
+                      b_eq=np.append(th / sc, 1.0), bounds=(0, None), method="highs")
+        assert res.status == 0
+    assert not phys["pset"].contains(theta_from(20.0, 72e3, 62e3)[None])[0]
+
+
+def test_brute_force_physical_paths_never_leave(phys):
+    """True physics along random paths of (V, 2Cf, 2Cr) in the set with the online gain
+    K(eta(theta)) and piecewise constant curvature in the disturbance set."""
+    from lpvlane.synthesis.invariant import affine_gains
+
+    lpv, inv, lk = phys["lpv"], phys["inv"], phys["lk"]
+    t = lookahead_transform(lk)
+    ti = np.linalg.inv(t)
+    c = 0.5 * lk**2
+    pz = inv.Pz
+    rng = np.random.default_rng(11)
+    e_max = 0.0
+    dt = 0.01
+    for _ in range(8):
+        z = rng.standard_normal(4)
+        z /= np.sqrt(z @ pz @ z)
+        for _seg in range(25):
+            v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
+            lam = rng.choice([0.0, 1.0, rng.uniform()])
+            th = theta_from(v, lam * 70e3 + (1 - lam) * 74e3, lam * 61e3 + (1 - lam) * 57e3)
+            a, b, e = lpv.evaluate(th)
+            k = affine_gains(phys["gains"], th[None], *phys["sched"])[0]
+            acl = t @ (a + b @ k) @ ti
+            kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2)
+            g = t @ (e @ np.array([v, -lk]) - c * (a + b @ k)[:, 0]) * kap
+            for _step in range(int(rng.integers(5, 60))):
+                k1 = acl @ z + g
+                k2 = acl @ (z + 0.5 * dt * k1) + g
+                k3 = acl @ (z + 0.5 * dt * k2) + g
+                k4 = acl @ (z + dt * k3) + g
+                z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                assert z @ pz @ z <= 1.0 + 1e-6
+                e_max = max(e_max, abs(z[0]))
+    assert e_max <= inv.e_y_max_m * (1.0 + 1e-6)
+
+
+def _phys_file(phys):
+    from lpvlane.synthesis.export import _vehicle_numbers
+
+    veh = _vehicle_numbers(phys["veh"])
+    off, sc, us, ve = phys["sched"]
+    return {"vehicle": veh, "gains": [k.tolist() for k in phys["gains"]], "P": np.eye(4).tolist(),
+            "state_scale": list(phys["s"].state_scale),
+            "normalization": {"offset": off.tolist(), "scale": sc.tolist()}, "U_s": us.tolist(),
+            "polytope": {"vertices_eta": ve.tolist(),
+                         "vertices_theta": theta_from(ve[:, 0], 72e3, 59e3).tolist()},
+            "invariant": json.loads(json.dumps(phys["inv"].as_dict()))}
+
+
+def test_recheck_of_the_physical_invariant_rejects_tampering(phys):
+    import copy
+
+    from lpvlane.synthesis.certificate import CertificateReport
+    from lpvlane.synthesis.export import VerifyContext, _check_invariant
+
+    def reasons(data):
+        return _check_invariant(VerifyContext(data), CertificateReport.__new__(CertificateReport))
+
+    good = _phys_file(phys)
+    assert reasons(good) == []
+    bad = copy.deepcopy(good)  # a stiffness polygon that no longer holds the data's extremes
+    sv = np.asarray(bad["invariant"]["parameter_set"]["stiffness_vertices_nprad"])
+    bad["invariant"]["parameter_set"]["stiffness_vertices_nprad"] = (
+        sv.mean(axis=0) + 0.5 * (sv - sv.mean(axis=0))).tolist()
+    assert any("witnesses" in r for r in reasons(bad))
+    bad = copy.deepcopy(good)
+    bad["invariant"]["e_y_max_m"] *= 0.9
+    assert any("e_y_max_m" in r for r in reasons(bad))
+    bad = copy.deepcopy(good)
+    bad["gains"][0][0][0] *= 1.5
+    assert any("LMIs fail" in r for r in reasons(bad))
