@@ -209,4 +209,15 @@ def verify_delay_margin(ctx, rep) -> list[str]:
         again = vertex_margin_steps(ctx.A, ctx.B, ctx.E, K, int(dm["max_steps"]), dt, tau)
         if list(again) != [int(v) for v in vs]:
             out.append(f"delay_margin: vertex margins {again} != stored {vs}")
+    comp = dm.get("compensated")
+    if comp:
+        from lpvlane.synthesis.ffloop import compensated_delay_margin_steps
+
+        again = compensated_delay_margin_steps(
+            ctx.A, ctx.B, ctx.E, K, assumed_steps=int(comp["assumed_steps"]),
+            max_steps=int(comp["max_steps"]), dt_s=float(comp["dt_s"]),
+            actuator_tau_s=float(comp["actuator_tau_s"]))
+        if list(again) != [int(v) for v in comp["vertex_max_steps"]]:
+            out.append(f"delay_margin.compensated: vertex margins {again} != stored "
+                       f"{comp['vertex_max_steps']}")
     return out

@@ -386,8 +386,27 @@ def attach_delay_margin(d: Design, lpv: AffineLPV, progress=None) -> dict | None
         out = delay_margin(A, B, E, K, dt_s=dt, actuator_tau_s=tau, max_steps=steps,
                            state_scale=s.state_scale, solvers=s.solvers,
                            progress=progress).as_dict()
+    out["compensated"] = compensated_margin(A, B, E, K, s)
     d.extra["delay_margin"] = out
     return out
+
+
+def compensated_margin(A, B, E, K, s: SynthesisSettings) -> dict:
+    """Delay margin of the latency-compensated loop (:mod:`lpvlane.synthesis.ffloop`) at each
+    vertex: the largest true camera latency (and the smallest, >= 0) for which the frozen
+    vertex loop with the estimator assuming ``s.compensated_latency_s`` is stable."""
+    from lpvlane.synthesis.ffloop import compensated_delay_margin_steps, compensated_low_steps
+
+    dt = 1.0 / s.control_rate_hz
+    tau = max(s.actuator_time_constant_s, 1e-4)
+    da = int(round(s.compensated_latency_s / dt))
+    top = da + max(1, int(round(2.0 * s.delay_margin_max_s / dt)))
+    hi = compensated_delay_margin_steps(A, B, E, K, assumed_steps=da, max_steps=top, dt_s=dt,
+                                        actuator_tau_s=tau)
+    lo = compensated_low_steps(A, B, E, K, assumed_steps=da, dt_s=dt, actuator_tau_s=tau)
+    return {"assumed_steps": da, "max_steps": top, "vertex_max_steps": hi,
+            "vertex_min_steps": lo, "vertex_max_min_s": min(hi) * dt,
+            "dt_s": dt, "actuator_tau_s": tau}
 
 
 def design(kind: str, reduction: dict, lpv: AffineLPV, settings: SynthesisSettings | None = None,
@@ -439,14 +458,13 @@ def _design_robust_kind(kind, reduction, lpv, s, theta_data, kappa_max, with_alp
     if kind == "lpv-full-robust":
         d = _design_paper("lpv-full", reduction, lpv, sr, theta_data, kappa_max, with_alpha_max)
     elif kind == "lpv-reduced-robust":
-        if theta_data is not None:
+        if theta_data is not None and sr.robust_vertex_set == "residual-box":
             from lpvlane.synthesis.residual import design_robust
 
             d = design_robust(reduction, lpv, sr, theta_data, kappa_max=kappa_max,
                               with_alpha_max=with_alpha_max)
         else:
-            d = _design_paper("lpv-reduced", reduction, lpv, sr, theta_data, kappa_max,
-                              with_alpha_max)
+            d = _design_delay_aware(reduction, lpv, sr, theta_data, kappa_max, with_alpha_max)
     elif kind == "lti-robust":
         d = baselines.design_lti_robust(reduction, lpv, sr, theta_data, kappa_max,
                                         with_alpha_max)
@@ -454,6 +472,42 @@ def _design_robust_kind(kind, reduction, lpv, s, theta_data, kappa_max, with_alp
         d = baselines.design_lqr_scheduled(reduction, lpv, s, theta_data, kappa_max)
     d.kind = kind
     d.extra["settings_used"] = "robust" if kind != "lqr-scheduled" else "lqr"
+    return d
+
+
+def meets_compensated_target(A, B, E, K, s: SynthesisSettings) -> bool:
+    """Every frozen vertex loop of the latency-compensated model
+    (:mod:`lpvlane.synthesis.ffloop`) is stable for every true latency from
+    ``s.compensated_latency_s`` up to ``s.compensated_target_s``."""
+    from lpvlane.synthesis.ffloop import compensated_delay_radius
+
+    dt = 1.0 / s.control_rate_hz
+    da = int(round(s.compensated_latency_s / dt))
+    top = int(round(s.compensated_target_s / dt))
+    tau = max(s.actuator_time_constant_s, 1e-4)
+    return all(np.all(compensated_delay_radius(A, B, E, K, assumed_steps=da, true_steps=d,
+                                               dt_s=dt, actuator_tau_s=tau) < 1.0)
+               for d in range(da, top + 1))
+
+
+def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_max,
+                        with_alpha_max) -> Design:
+    """``lpv-reduced-robust`` on the reduced polytope: the guaranteed-cost design, re-designed
+    with the input weight doubled (at most ``s.delay_redesigns`` times) until every vertex
+    meets the compensated-loop latency target (:func:`meets_compensated_target`)."""
+    si = s
+    for i in range(s.delay_redesigns + 1):
+        d = _design_paper("lpv-reduced", reduction, lpv, si, theta_data, kappa_max,
+                          with_alpha_max)
+        A, B, E = vertex_models(lpv, d.vertices_theta)
+        ok = meets_compensated_target(A, B, E, d.gains.reshape(-1, 4), s)
+        if ok or i == s.delay_redesigns:
+            break
+        si = si.replace(cost_input_weight=2.0 * si.cost_input_weight)
+    d.extra["delay_aware"] = {"target_s": s.compensated_target_s,
+                              "assumed_latency_s": s.compensated_latency_s,
+                              "input_weight": si.cost_input_weight, "redesigns": i,
+                              "target_met": bool(ok)}
     return d
 
 

@@ -210,6 +210,8 @@ def verify_l2_gain(ctx, rep) -> list[str]:
     ``l2_gain.P`` certifies ``l2_gain.gamma`` at ``l2_gain.alpha`` for the stored gains on the
     vertex models rebuilt from the vehicle numbers. Returns the reasons it fails."""
     lg = ctx.data.get("l2_gain") or {}
+    if lg.get("gamma") is None or lg.get("P") is None:
+        return []  # nothing claimed (not certifiable for these gains)
     K = np.asarray(ctx.data["gains"], float).reshape(-1, 1, 4)
     Ew = disturbance_input(ctx.E, float(ctx.vehicle["lookahead_m"]), lg["disturbance"])
     P = np.asarray(lg["P"], float)

@@ -19,6 +19,8 @@ from lpvlane.validation import check_choice, check_int, check_positive, check_ra
 
 #: Objectives understood by :func:`lpvlane.synthesis.lmi.build_problem`.
 OBJECTIVES: tuple[str, ...] = ("guaranteed-cost", "max-gamma", "hinf", "feasibility")
+#: Vertex sets of the ``lpv-reduced-robust`` gain synthesis (``robust_vertex_set``).
+ROBUST_VERTEX_SETS: tuple[str, ...] = ("reduced", "residual-box")
 #: Solvers that may appear in ``SynthesisSettings.solvers`` (tried in order).
 KNOWN_SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
@@ -97,15 +99,15 @@ class SynthesisSettings:
         Default 0.9.
     robust_cost_state_weights, robust_cost_input_weight : 4 floats, float
         LQ weights of the robust designs (``lti-robust``, ``lpv-reduced-robust``,
-        ``lpv-full-robust``; :meth:`robust`). Default ``(0.25, 0.0025, 0.25, 0.0625)`` and 1:
-        ten times the paper-mode e_yL weight (x_max(e_yL) = 0.1 m instead of 0.316 m). Measured
-        on the default data at 100 ms camera latency (interchange / R = 600 m at 100 km/h /
-        R = 120 m at 70 km/h, RMS e_y): paper weights 14.8 / 1.9 / 7.2 mm, these 10.8 / 0.7 /
-        3.8 mm, with e_yL weight 0.25 and yaw weight 0.25 10.6 / 0.3 / 3.2 mm; the certified
-        per-vertex delay margins of the (conservative, all states delayed) model fall from
-        90-250 ms to 60-180 ms and 40-90 ms. The latency probe's ratios
-        (Q = diag(1, 0.1, 10, 0.1), R = 500, i.e. (0.002, 0.0002, 0.02, 0.0002)) gave margins
-        of 80-200 ms but 30-60 % more RMS e_y than the paper's LTI.
+        ``lpv-full-robust``; :meth:`robust`). Default ``(0.025, 0.0025, 0.25, 0.0625)`` and 1,
+        the paper mode's: measured on ROBUST's development set (21 scenarios, 3 vehicles,
+        100 ms camera latency, the loop's defaults incl. feed-forward and latency
+        compensation; docs/synthesis.md section 11) against the e_yL weights 0.05 and 0.25
+        (the previous default), the paper's weights had the lowest RMS e_y (geometric mean of
+        the ratio to the best baseline 0.76 / 0.82 / 1.04) and the largest compensated-loop
+        delay margins (150-400 / 150-400 / 140-390 ms per vertex). With the feed-forward the
+        feedback mostly amplifies the feed-forward's transient and residual, so more e_yL weight
+        (higher gains) costs RMS at 60-100 km/h.
     lqr_state_weights, lqr_input_weight : 4 floats, float
         Q and R of the ``lqr-scheduled`` baseline. Default ``(1, 0.1, 10, 0.1)`` and 500
         (the latency probe's LQR).
@@ -123,6 +125,27 @@ class SynthesisSettings:
     delay_margin_max_vertices : int
         Vertex sets larger than this get the per-vertex (frozen) margins only, without the
         polytopic LMI (its cost grows with vertices x delay states). Default 8.
+    robust_vertex_set : str
+        Vertex set of the ``lpv-reduced-robust`` gains: ``"reduced"`` (default; the reduced
+        polytope, as the paper's ``lpv-reduced``) or ``"residual-box"`` (the eta polytope x
+        PCA-residual box of :func:`lpvlane.synthesis.residual.design_robust`, when data are
+        given). Measured on ROBUST's development set (docs/synthesis.md section 11): the
+        residual box forces gains 2-3 times larger (e_yL gain -0.2 to -0.3 rad/m, heading gain
+        about -1) with 20-30 ms per-vertex delay margins and 40-70 % more RMS e_y.
+    compensated_latency_s : float
+        Camera latency the loop's lane estimator compensates (its ASSUMED latency,
+        :mod:`lpvlane.control.estimator`) in the compensated-loop delay margin
+        (:func:`lpvlane.synthesis.ffloop.compensated_delay_margin_steps`) [s], [0, 0.5].
+        Default 0.1 s, the suites' camera latency. The margin is the largest TRUE latency
+        every frozen vertex loop survives with this assumed one, searched up to
+        ``compensated_latency_s + 2 delay_margin_max_s``.
+    compensated_target_s : float
+        True camera latency [s], [compensated_latency_s, 1], that every vertex loop of
+        ``lpv-reduced-robust`` must survive (compensated model, frozen vertices, every true
+        latency from the assumed one up to it). Default 0.15 s (issue #10's 150 ms).
+    delay_redesigns : int
+        When the target is missed, ``lpv-reduced-robust`` is designed again with the robust
+        input weight doubled (smaller gains), at most this many times [0, 20]. Default 4.
     """
 
     alpha: float = 0.5
@@ -143,7 +166,7 @@ class SynthesisSettings:
     gamma_search_max: float = 50.0
     bisection_rel_tol: float = 0.05
     gamma_backoff: float = 0.9
-    robust_cost_state_weights: tuple[float, float, float, float] = (0.25, 0.0025, 0.25, 0.0625)
+    robust_cost_state_weights: tuple[float, float, float, float] = (0.025, 0.0025, 0.25, 0.0625)
     robust_cost_input_weight: float = 1.0
     lqr_state_weights: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 0.1)
     lqr_input_weight: float = 500.0
@@ -151,6 +174,10 @@ class SynthesisSettings:
     actuator_time_constant_s: float = 0.05
     delay_margin_max_s: float = 0.2
     delay_margin_max_vertices: int = 8
+    robust_vertex_set: str = "reduced"
+    compensated_latency_s: float = 0.1
+    compensated_target_s: float = 0.15
+    delay_redesigns: int = 4
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -202,6 +229,12 @@ class SynthesisSettings:
         check_range("delay_margin_max_s", self.delay_margin_max_s, 0.0, 0.5, context=ctx)
         check_int("delay_margin_max_vertices", self.delay_margin_max_vertices, 0, 1024,
                   context=ctx)
+        check_choice("robust_vertex_set", self.robust_vertex_set, ROBUST_VERTEX_SETS,
+                     context=ctx)
+        check_range("compensated_latency_s", self.compensated_latency_s, 0.0, 0.5, context=ctx)
+        check_range("compensated_target_s", self.compensated_target_s,
+                    self.compensated_latency_s, 1.0, context=ctx)
+        check_int("delay_redesigns", self.delay_redesigns, 0, 20, context=ctx)
 
     def robust(self) -> "SynthesisSettings":
         """The settings of the robust designs: the robust LQ weights in place of the paper's."""
