@@ -48,13 +48,22 @@ def test_singular_model_gives_no_feedforward():
 def test_preview_curvature_from_the_camera_cubic():
     r = 200.0
     assert curvature_at(0.0, 0.0, 0.5 / r, 0.0, 0.0) == pytest.approx(1 / r)
-    ff = CurvatureFeedforward(lane_keeping_lpv(VEH), L, FeedforwardSettings(preview_s=0.5),
+    ff = CurvatureFeedforward(lane_keeping_lpv(VEH), L,
+                              FeedforwardSettings(preview_s=0.3, curvature_filter_s=0.2),
                               latency_s=0.1)
-    # Curvature growing along the view (a clothoid): the preview reads it 20 * 0.6 m ahead.
+    # Curvature growing along the view (a clothoid): the preview reads it 20 * 0.6 m ahead
+    # (latency + preview + filter time), through the first-order low-pass.
     c3 = 1e-5
     frame = LaneMeasurement(0.0, 0, 0, 0, 0, 0, (0.0, 0.0, 0.0, c3), True)
-    assert ff.preview_curvature(frame, 20.0) == pytest.approx(6 * c3 * 12.0, rel=1e-3)
-    assert ff.preview_curvature(None, 20.0) == 0.0
+    k1 = ff.preview_curvature(frame, 20.0, 0.01)
+    assert k1 == pytest.approx(6 * c3 * 12.0 * 0.01 / 0.21, rel=1e-3)
+    for _ in range(400):
+        k = ff.preview_curvature(frame, 20.0, 0.01)
+    assert k == pytest.approx(6 * c3 * 12.0, rel=1e-3)
+    assert ff.preview_curvature(None, 20.0, 0.01) < k  # back towards 0 without a frame
+    # Default: the low-pass follows the camera's noise spec (off for a noise-free camera).
+    assert FeedforwardSettings().filter_time_s(0.0) == 0.0
+    assert FeedforwardSettings().filter_time_s(0.05) == pytest.approx(0.5)
 
 
 def test_bad_settings():

@@ -60,14 +60,52 @@ class FeedforwardSettings:
         0.15 s: best of 0 / 0.1 / 0.15 / 0.2 / 0.3 s on 100 km/h R 600 m and 130 km/h
         R 1000 m (RMS e_y 0.5 mm vs 5 mm at 0.3 s), within 1 mm of the best on the interchange.
     max_preview_m : cap of the preview distance [m], [0, 100] (inside the camera's view).
+    curvature_filter_s : time constant of the first-order low-pass of the previewed curvature
+        [s], [0, 2], or None (default) for ``filter_per_noise_s_per_m`` x the camera's point
+        noise std (0 for a noise-free camera); the preview is lengthened by the same time so
+        that a curvature ramp (a clothoid) arrives without lag.
+    filter_per_noise_s_per_m : [s/m], [0, 100]. Default 10 s/m (0.2 s at 0.02 m, 0.5 s at
+        0.05 m). The cubic's curvature at a few metres is noisy (std 1.5e-3 / 3.8e-3 1/m at
+        5 m for 0.02 / 0.05 m point noise with the default camera), which the feed-forward
+        turns into steering noise (about 5 rad per 1/m): on the development set (arcs R 180 and
+        250 m, an S-bend R 300 m, camera noise 0.02-0.05 m) 0.2-0.4 s halve RMS e_y and 0.05 m
+        noise without it drove a car off the road in 4 s; noise-free it costs 2-3x the
+        millimetre RMS of lane changes (a lag the longer preview only partly undoes), so it is
+        off there.
     """
 
     preview_s: float = 0.15
     max_preview_m: float = 30.0
+    curvature_filter_s: float | None = None
+    filter_per_noise_s_per_m: float = 10.0
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
         check_range("max_preview_m", self.max_preview_m, 0.0, 100.0, context="FeedforwardSettings")
+        if self.curvature_filter_s is not None:
+            check_range("curvature_filter_s", self.curvature_filter_s, 0.0, 2.0,
+                        context="FeedforwardSettings")
+        check_range("filter_per_noise_s_per_m", self.filter_per_noise_s_per_m, 0.0, 100.0,
+                    context="FeedforwardSettings")
+
+    def filter_time_s(self, camera_noise_m: float) -> float:
+        """Curvature low-pass time constant [s] for a camera with this point noise std [m]."""
+        if self.curvature_filter_s is not None:
+            return float(self.curvature_filter_s)
+        return min(2.0, self.filter_per_noise_s_per_m * float(camera_noise_m))
+
+
+def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
+                       filter_s: float) -> float:
+    """Distance ahead of the camera's capture point where the curvature is read [m]."""
+    st = settings
+    return min(speed_mps * (latency_s + st.preview_s + filter_s), st.max_preview_m)
+
+
+@numba.njit(cache=True)
+def curvature_lowpass(kappa_prev: float, kappa_1pm: float, dt_s: float, tau_s: float) -> float:
+    """One step of the first-order low-pass of the feed-forward curvature [1/m]."""
+    return kappa_prev + dt_s / (tau_s + dt_s) * (kappa_1pm - kappa_prev)
 
 
 def pack_lpv(lpv: AffineLPV) -> np.ndarray:
@@ -181,26 +219,32 @@ class CurvatureFeedforward:
     lookahead_m : look-ahead distance L [m].
     settings : FeedforwardSettings.
     latency_s : assumed camera latency [s] (the frame is that old).
+    camera_noise_m : the camera's point noise std [m] (sets the curvature low-pass, see
+        :meth:`FeedforwardSettings.filter_time_s`).
     """
 
     def __init__(self, lpv: AffineLPV, lookahead_m: float,
                  settings: FeedforwardSettings = FeedforwardSettings(),
-                 latency_s: float = 0.0) -> None:
+                 latency_s: float = 0.0, camera_noise_m: float = 0.0) -> None:
         self.coef = pack_lpv(lpv)
         self.lookahead_m = float(lookahead_m)
         self.settings = settings
         self.latency_s = check_range("latency_s", latency_s, 0.0, 1.0, context="feed-forward")
+        self.filter_s = settings.filter_time_s(camera_noise_m)
         self.singular = 0
+        self._kappa = 0.0
         self._out = np.zeros(LPV_N + 1)
 
-    def preview_curvature(self, frame, speed_mps: float) -> float:
-        """Curvature [1/m] at the preview point of ``frame`` (0 without a valid frame)."""
-        if frame is None or not frame.valid:
-            return 0.0
-        st = self.settings
-        x = min(speed_mps * (self.latency_s + st.preview_s), st.max_preview_m)
-        c = frame.coefficients
-        return float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x))
+    def preview_curvature(self, frame, speed_mps: float, dt_s: float) -> float:
+        """Low-passed curvature [1/m] at the preview point of ``frame`` (the low-pass moves
+        towards 0 without a valid frame); call once per control step of ``dt_s``."""
+        k = 0.0
+        if frame is not None and frame.valid:
+            x = preview_distance_m(self.settings, speed_mps, self.latency_s, self.filter_s)
+            c = frame.coefficients
+            k = float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x))
+        self._kappa = float(curvature_lowpass(self._kappa, k, float(dt_s), self.filter_s))
+        return self._kappa
 
     def reference(self, theta: np.ndarray, kappa_1pm: float) -> tuple[np.ndarray, float]:
         """(x_ss (4,), delta_ss [rad]) for curvature ``kappa_1pm`` at ``theta``."""

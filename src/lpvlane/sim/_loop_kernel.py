@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, lane_estimator_fuse
-from lpvlane.control.feedforward import curvature_at, feedforward_reference
+from lpvlane.control.feedforward import curvature_at, curvature_lowpass, feedforward_reference
 from lpvlane.control.lateral import gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
 from lpvlane.control.stiffness import stiffness_estimator_step
@@ -32,13 +32,13 @@ from lpvlane.road import _kernel as RK
 
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
  P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_DT_PLANT, P_WINDOW, P_LANE_BOUND,
- P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV) = range(19)
-N_PRM = 19
+ P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV, P_FF_TAU) = range(20)
+N_PRM = 20
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
  Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF) = range(14)
 N_IP = 14
-W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T = range(6)
-N_WS = 6
+W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T, W_KAPPA_FF = range(7)
+N_WS = 7
 (I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
  I_NEED_FRAME, I_HAS_XI, I_FF_SINGULAR, I_FF_SAT) = range(14)
 N_WI = 14
@@ -233,9 +233,12 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             ff_out[i] = 0.0
         if ip[Q_FF] != 0:
             if held[RK.F_VALID] != 0.0:
-                xpv = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_PREVIEW]), prm[P_FF_MAXPREV])
+                xpv = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_PREVIEW] + prm[P_FF_TAU]),
+                          prm[P_FF_MAXPREV])
                 kappa_ff = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                         held[RK.F_C0 + 3], xpv)
+            kappa_ff = curvature_lowpass(ws[W_KAPPA_FF], kappa_ff, dt, prm[P_FF_TAU])
+            ws[W_KAPPA_FF] = kappa_ff
             if not feedforward_reference(ff_coef, theta, kappa_ff, lk, ff_out):
                 wi[I_FF_SINGULAR] += 1
         for i in range(4):

@@ -249,8 +249,8 @@ def simulate(
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
     stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre)
-    ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a)
-          if st.feedforward else None)
+    ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a,
+                               cam_st.noise_std_m) if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
     gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
     ff_saturations = 0
@@ -321,7 +321,7 @@ def simulate(
                     cr *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
             if ff is not None:
-                kappa_ff = ff.preview_curvature(frame, vx)
+                kappa_ff = ff.preview_curvature(frame, vx, dt)
                 x_ss, d_ss = ff.reference(theta, kappa_ff)
             steer = lateral.steer(x_ctrl - x_ss, theta)
             if ff is not None:

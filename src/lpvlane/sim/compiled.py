@@ -173,6 +173,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_TAU_ASSUMED] = tau_a
     prm[LK.P_FF_PREVIEW] = st.feedforward_tuning.preview_s
     prm[LK.P_FF_MAXPREV] = st.feedforward_tuning.max_preview_m
+    prm[LK.P_FF_TAU] = st.feedforward_tuning.filter_time_s(cam.noise_std_m)
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
      bx_bits) = _schedule_arrays(lateral)
