@@ -413,9 +413,11 @@ def coverage_of(controller, theta_samples: np.ndarray) -> float:
     if data.get("normalization") is None or data.get("U_s") is None:
         # lti: certified at one theta only.
         return float(np.mean(np.all(np.isclose(th, vt[0], rtol=1e-9, atol=0.0), axis=1)))
-    norm = Normalization.from_dict(data["normalization"])
-    us = np.asarray(data["U_s"], float).reshape(norm.n_vars, -1)
-    tn = norm.apply(th)
+    # any affine map theta_n = (theta - offset) / scale (lqr-scheduled: its speed line)
+    off = np.asarray(data["normalization"]["offset"], float)
+    sc = np.asarray(data["normalization"]["scale"], float)
+    us = np.asarray(data["U_s"], float).reshape(off.size, -1)
+    tn = (th - off) / sc
     eta = tn @ us
     resid = np.linalg.norm(tn - eta @ us.T, axis=1)
     poly = polytope_from_vertices(np.asarray(data["polytope"]["vertices_eta"], float))
@@ -912,8 +914,8 @@ def run_invariant_check(controller, res) -> dict:
         out["why_outside"].append(f"invariant over '{inv.get('vertex_set')}' only")
     km = float(inv["kappa_max_1pm"])
     ay = None if inv.get("ay_max_mps2") is None else float(inv["ay_max_mps2"])
-    x0 = np.array([res["e_yL_m"][0], res["de_y_mps"][0], res["e_psi_rad"][0],
-                   res["yaw_rate_radps"][0]], float)
+    x0 = np.array([np.asarray(res[k], float)[0] for k in ("e_yL_m", "de_y_mps", "e_psi_rad",
+                                                          "yaw_rate_radps")])
     z0 = lookahead_transform(lk) @ x0 + np.array([0.5 * lk**2 * col["kappa_road_1pm"][0], 0, 0,
                                                   0])
     best = None
