@@ -69,12 +69,16 @@ Tuning (defaults)
   model error; ``ay_max_mps2 = 6``: the secant stiffness drops by > 10 % above ~0.6 g.
 * ``sigma_model_rad = 3e-4``: std of the error of regression 1 (lumping of the four wheels,
   relaxation, the secant/tangent difference at moderate a_y).
-* ``sigma_vy_mps = 0.2``: std of the camera-derived ``v_y`` (with camera noise); regression 2
-  gets ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. With camera noise the closed
-  loop correlates the v_y error with the regressor (errors in variables): 0.1 m/s let a
-  0.02 m camera noise bias the curve estimate by 11 % (0.2: 8 %, 0.3: 6 %), while a larger
-  value slows the convergence from a wrong nominal (tyres 15 % softer: e_y RMS 1.15 / 1.23 /
-  1.34 x true scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s).
+* ``sigma_vy_mps = 0.2`` + ``sigma_vy_per_noise_1ps = 15`` x the camera's point noise std:
+  std of the camera-derived ``v_y``; regression 2 gets
+  ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. With camera noise the closed loop
+  correlates the v_y error with the regressor (errors in variables): at 0.2 m/s a 0.02-0.05 m
+  camera noise biased the curve estimate by 8-25 % (development set: arcs R 120-250 m, an
+  S-bend, BMW and Ford, tyres nominal and 15 % soft); 0.5 m/s at 0.02 m and about 1 m/s at
+  0.05 m bring it to 4-10 % and RMS e_y within 1-3 % of true scheduling (without the
+  regression the soft tyre is 2.6x off). Noise-free a larger value only slows the
+  convergence from a wrong nominal (tyres 15 % softer: e_y RMS 1.15 / 1.23 / 1.34 x true
+  scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s).
 * ``steady_rate_1ps = 0.5`` 1/s, ``steady_s = 0.5`` s: on the development set (own scenarios:
   lane changes 2.5-5 m at 60-120 km/h, arcs R 60-250 m, S-bends, a highway, three vehicles,
   payload, tyres +-15 %) the lane changes no longer update at all (they are transients
@@ -147,6 +151,8 @@ class StiffnessSettings:
     speed_min_mps : smallest V_x with an update [m/s], [1, 50].
     sigma_model_rad : std of the slip-angle regression error [rad], (0, 0.1].
     sigma_vy_mps : std of the camera-derived lateral velocity [m/s], (0, 5].
+    sigma_vy_per_noise_1ps : added to ``sigma_vy_mps`` per metre of the camera's point noise
+        std [m/s per m], [0, 1000].
     sigma_heading_rad : std of the camera's heading error e_psi [rad], [0, 0.1] (enters
         ``v_y / V_x`` directly).
     use_lateral_velocity : use regression 2 (camera-derived v_y).
@@ -173,6 +179,7 @@ class StiffnessSettings:
     speed_min_mps: float = 5.0
     sigma_model_rad: float = 3e-4
     sigma_vy_mps: float = 0.2
+    sigma_vy_per_noise_1ps: float = 15.0
     sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
     vy_max_curvature_1pm: float = 0.014
@@ -197,6 +204,8 @@ class StiffnessSettings:
         check_range("speed_min_mps", self.speed_min_mps, 1.0, 50.0, context=c)
         check_range("sigma_model_rad", self.sigma_model_rad, 0.0, 0.1, low_open=True, context=c)
         check_range("sigma_vy_mps", self.sigma_vy_mps, 0.0, 5.0, low_open=True, context=c)
+        check_range("sigma_vy_per_noise_1ps", self.sigma_vy_per_noise_1ps, 0.0, 1000.0,
+                    context=c)
         check_range("sigma_heading_rad", self.sigma_heading_rad, 0.0, 0.1, context=c)
         if not isinstance(self.use_lateral_velocity, bool):
             raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
@@ -268,12 +277,14 @@ def lateral_load_transfer(vehicle: VehicleParams) -> tuple[float, float]:
 def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
                                cr_nominal_nprad: float,
                                settings: StiffnessSettings = StiffnessSettings(),
-                               tyre: TyreParams | None = None) -> np.ndarray:
+                               tyre: TyreParams | None = None,
+                               camera_noise_m: float = 0.0) -> np.ndarray:
     """Kernel parameter vector (layout ``SP_*``, then the spec tyre's coefficients).
 
     ``tyre`` (the plant's tyre type; its scaling factors are not used) gives the load
     dependence of the nominal stiffness (``settings.load_scheduled_nominal``); without it the
-    nominal is constant.
+    nominal is constant. ``camera_noise_m`` (the camera's point noise std [m]) raises the
+    std of the camera-derived ``v_y`` by ``sigma_vy_per_noise_1ps`` per metre.
     """
     st = settings
     load = st.load_scheduled_nominal and tyre is not None
@@ -290,7 +301,7 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_AYMAX] = st.ay_max_mps2
     p[SP_VMIN] = st.speed_min_mps
     p[SP_SIGMA] = st.sigma_model_rad
-    p[SP_SIGMA_VY] = st.sigma_vy_mps
+    p[SP_SIGMA_VY] = st.sigma_vy_mps + st.sigma_vy_per_noise_1ps * float(camera_noise_m)
     p[SP_P0] = st.initial_std_rel
     p[SP_Q] = st.random_walk_rel
     p[SP_LOW] = st.bound_low_rel
@@ -513,14 +524,15 @@ class StiffnessEstimator:
         (see :func:`nominal_axle_stiffness`).
     settings : StiffnessSettings.
     tyre : the tyre type (for the load-scheduled nominal; None: constant nominal).
+    camera_noise_m : the camera's point noise std [m].
     """
 
     def __init__(self, vehicle: VehicleParams, cf_nominal_nprad: float, cr_nominal_nprad: float,
                  settings: StiffnessSettings = StiffnessSettings(),
-                 tyre: TyreParams | None = None) -> None:
+                 tyre: TyreParams | None = None, camera_noise_m: float = 0.0) -> None:
         self.settings = settings
         self.params = stiffness_estimator_params(vehicle, cf_nominal_nprad, cr_nominal_nprad,
-                                                 settings, tyre)
+                                                 settings, tyre, camera_noise_m)
         self.reset()
 
     def reset(self) -> None:

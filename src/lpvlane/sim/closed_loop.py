@@ -248,7 +248,7 @@ def simulate(
     tau_a = assumed_latency_s(st)
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
-    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre)
+    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre, cam_st.noise_std_m)
     ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a,
                                cam_st.noise_std_m) if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)

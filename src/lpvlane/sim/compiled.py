@@ -143,7 +143,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     tau_a = assumed_latency_s(st)
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
-    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre)
+    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre, cam.noise_std_m)
     ff_coef = pack_lpv(lane_keeping_lpv(vehicle)) if st.feedforward else np.zeros(1)
     pd = SpeedPD(vehicle, st.speed_pd)
     lateral.reset()
