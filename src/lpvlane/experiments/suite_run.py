@@ -178,7 +178,8 @@ def _controller_label(c: str) -> str:
 def plan(suite: Suite) -> _Plan:
     """Distinct data sets and designs, and the (scenario, controller) runs."""
     from lpvlane.experiments.common import plant_record
-    from lpvlane.synthesis import DESIGN_KINDS
+    from lpvlane.experiments.config import _override
+    from lpvlane.synthesis import DESIGN_KINDS, SynthesisSettings
 
     data: dict = {}
     designs: dict = {}
@@ -192,9 +193,11 @@ def plan(suite: Suite) -> _Plan:
         data.setdefault(dkey, (vspec, suite_collect(suite.design["collect"]),
                                suite.design["reduce"]))
         syn = {**suite.design["synthesis"], **sc.spec["synthesis"]}
+        # the effective settings (defaults included), so a changed default is a new design
+        eff = _override(SynthesisSettings(), syn, "synthesis", "suite").to_dict()
         for c in sc.spec["controllers"]:
             if c in DESIGN_KINDS:
-                key = f"{c}-" + sha256_obj({"data": dkey, "kind": c, "synthesis": syn})[:12]
+                key = f"{c}-" + sha256_obj({"data": dkey, "kind": c, "synthesis": eff})[:12]
                 designs.setdefault(key, (dkey, c, syn))
                 runs.append((sc, c, key, None))
             else:
