@@ -76,6 +76,79 @@ def tyre_ns_per_evaluation(c: np.ndarray, n: int = 20000, reps: int = 10,
     return out[0], out[1]
 
 
+#: Operations per lane of one ``forces_combined4`` evaluation (counted in vehicle/tyre.py):
+#: 6 Magic-Formula angles atan(Bx - E(Bx - atan Bx)) = 12 atan, + atan in S_Vyk; sin/cos:
+#: F_x0, F_y0, S_Vyk and the four weight cosines; 3 sqrt (cos(atan u)); 5 further divisions
+#: (B_x, B_y, K_y's 2z/(1+z^2), the two weight quotients). atan holds 2 divisions itself.
+TYRE_OPS = {"atan": 13, "sin_cos": 7, "sqrt": 3, "div": 5}
+
+
+def op_ns_per_lane(lanes: int = 8, n: int = 200_000) -> dict[str, float]:
+    """CPU ns per lane of the tyre kernel's building blocks, in the kernel's own setting.
+
+    Each op runs as a dependent chain in every lane (x <- f(x) ...), ``lanes`` lanes side by
+    side in one vectorised loop, exactly the shape of one ``forces_combined4`` call: the
+    vector width is the plant's lane count and the chains inside a tyre are dependent.
+    Best of 3 process-CPU timings; the loop's own adds are included.
+    """
+    import numba
+
+    from lpvlane.vehicle.tyre import _FAST, _atan_fast, _sin_fast
+
+    @numba.njit(fastmath=_FAST, error_model="numpy")
+    def chain(kind, x, n):  # pragma: no cover - compiled
+        m = x.shape[0]
+        for _ in range(n):
+            for i in range(m):
+                v = x[i]
+                if kind == 0:
+                    v = _atan_fast(v) + 0.5
+                elif kind == 1:
+                    v = _sin_fast(v) + 0.5
+                elif kind == 2:
+                    v = math.sqrt(v) + 0.5
+                elif kind == 3:
+                    v = 1.5 / (v + 0.5)
+                else:
+                    v = v * 0.999 + 0.25
+                x[i] = v
+        return x
+
+    out = {}
+    for kind, name in enumerate(("atan", "sin_cos", "sqrt", "div", "fma")):
+        x = np.linspace(0.3, 0.9, lanes)
+        chain(kind, x.copy(), 10)
+        best = math.inf
+        for _ in range(3):
+            t0 = time.process_time()
+            chain(kind, x.copy(), n)
+            best = min(best, time.process_time() - t0)
+        out[name] = best / (n * lanes) * 1e9
+    return out
+
+
+def roofline(ns_lane_kernel: float, lanes: int, cpu_drive_s: float, dt_s: float) -> dict:
+    """Lower bound of one 90 s drive from the measured op costs vs the measured drive.
+
+    One RHS = one ``forces_combined4`` call over ``lanes`` lanes; RK4 = 4 RHS per step.
+    """
+    ops = op_ns_per_lane(lanes)          # the kernel's shape: dependent, `lanes` wide
+    tput = op_ns_per_lane(64, 50_000)    # 64 independent lanes: throughput, no latency
+    chain_lane = sum(TYRE_OPS[k] * ops[k] for k in TYRE_OPS)
+    tput_lane = sum(TYRE_OPS[k] * tput[k] for k in TYRE_OPS)
+    rhs_calls = 4 * round(DURATION_S / dt_s)
+    return {"op_ns_per_lane": ops, "op_ns_per_lane_throughput": tput,
+            "tyre_ops_per_lane": TYRE_OPS,
+            "tyre_no_overlap_ns_per_lane": chain_lane, "tyre_throughput_ns_per_lane": tput_lane,
+            "tyre_measured_ns_per_lane": ns_lane_kernel,
+            "rhs_calls_per_drive": rhs_calls,
+            # every evaluated lane costs at least its ops at full throughput
+            "drive_lower_bound_tyres_s": rhs_calls * lanes * tput_lane * 1e-9,
+            "drive_no_overlap_tyres_s": rhs_calls * lanes * chain_lane * 1e-9,
+            "drive_measured_tyre_share_s": rhs_calls * lanes * ns_lane_kernel * 1e-9,
+            "drive_measured_cpu_s": cpu_drive_s}
+
+
 def inputs(n: int) -> tuple[np.ndarray, np.ndarray]:
     t = np.arange(n + 1) * CONTROL_DT_S
     angle = 0.01 * np.sin(2 * math.pi * 0.2 * t)
@@ -137,6 +210,8 @@ def main() -> None:
         "max_yaw_rate_difference_radps": err, "tyre_scalar_ns": ns_scalar,
         "tyre_four_kernel_ns": ns_four, "machine": platform.processor() or platform.machine(),
     }
+    rl = roofline(ns_eight if lanes == 8 else ns_four, lanes, cpu_compiled, settings.dt_s)
+    figures["roofline"] = rl
     if args.json:
         print(json.dumps(figures, indent=2))
         return
@@ -152,6 +227,18 @@ def main() -> None:
     print(f"  max |yaw rate difference| on the manoeuvre: {err:.2e} rad/s")
     print(f"  tyre (combined slip)  : {ns_scalar:6.1f} ns scalar, {ns_four:6.1f} ns per tyre in "
           f"the kernel over 4 lanes, {ns_eight:6.1f} ns per lane over 8 lanes (CPU time)")
+    for key, label in (("op_ns_per_lane", f"dependent chains, {lanes} lanes"),
+                       ("op_ns_per_lane_throughput", "throughput, 64 lanes")):
+        print(f"  op cost ns per lane ({label}): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in rl[key].items()))
+    print(f"    tyre ops per lane {TYRE_OPS}: {rl['tyre_throughput_ns_per_lane']:.1f} ns at "
+          f"throughput, {rl['tyre_no_overlap_ns_per_lane']:.1f} ns as chains without overlap, "
+          f"measured {rl['tyre_measured_ns_per_lane']:.1f} ns")
+    print(f"    {rl['rhs_calls_per_drive']} RHS calls x {lanes} lanes per drive: tyres >= "
+          f"{rl['drive_lower_bound_tyres_s']:.3f} s (throughput bound), "
+          f"{rl['drive_no_overlap_tyres_s']:.3f} s without overlap, measured tyre share "
+          f"{rl['drive_measured_tyre_share_s']:.3f} s, whole drive {cpu_compiled:.3f} s CPU "
+          f"(target 0.1 s)")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,12 @@ def out(tmp_path_factory):
 def test_results_contract(out):
     r = json.loads((out / "results.json").read_text())
     assert set(r["runs"]) == {"lti", "lpv_reduced", "lpv_reduced_estimated", "lpv_full",
-                              "lti_no_speed_control"}
+                              "lti_no_speed_control", "lpv_reduced_robust", "lti_robust",
+                              "lqr_scheduled"}
+    # the robust designs beside the paper's (issue #10), compared with the paper's LTI
+    for name in ("lpv_reduced_robust", "lti_robust", "lqr_scheduled"):
+        assert r["synthesis"][name]["certified"] is True, name
+        assert isinstance(r["comparison"][f"ey_rms_reduction_{name}_pct"], float)
     # the paper's mode: true stiffness, pure state feedback; the extra run uses the estimate
     loop = r["settings"]["loop"]
     assert loop["scheduling"] == "true" and loop["feedforward"] is False
@@ -57,6 +62,7 @@ def test_artefacts(out):
         assert f in figs
     page = (out / "report.html").read_text()
     assert "The paper's claim vs this run" in page and "Certificates" in page
+    assert "lpv_reduced_robust" in page and "lpv-full-robust" in page  # said why it is absent
     assert (out / "reproduce.log").read_text().count("design") >= 3
 
 

@@ -127,11 +127,13 @@ def _collect_road(i: int, st: CollectSettings, veh: VehicleParams, tyr: TyrePara
 
 def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParams | None = None,
             tyre: TyreParams | None = None, loop: ClosedLoopSettings | None = None,
-            progress: Progress | None = None, workers: int = 1) -> dict:
+            progress: Progress | None = None, workers: int = 1, pool=None) -> dict:
     """Run the collection and return the arrays and metadata (not yet written).
 
     ``workers > 1`` simulates roads in parallel processes; the result is identical to the
     sequential one (each road is deterministic in (seed, index) and results are kept in order).
+    ``pool`` (a :func:`lpvlane.procs.worker_pool` the caller keeps for later stages) is used
+    instead of a pool of its own; it is not shut down here.
     """
     st = settings
     veh = vehicle or load_vehicle()
@@ -140,12 +142,15 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
     prog = progress or Progress(False)
     check_int("workers", workers, 1, 64, context="collect")
     jobs = range(st.n_roads)
-    if workers > 1 and st.n_roads > 1:
+    if pool is not None or (workers > 1 and st.n_roads > 1):
+        import contextlib
+
         from lpvlane.procs import worker_pool
 
         # Workers die with this process and only return arrays: nothing is written by them.
-        with worker_pool(min(workers, st.n_roads)) as pool:
-            futures = [pool.submit(_collect_road, i, st, veh, tyr, loop) for i in jobs]
+        with (contextlib.nullcontext(pool) if pool is not None
+              else worker_pool(min(workers, st.n_roads))) as ex:
+            futures = [ex.submit(_collect_road, i, st, veh, tyr, loop) for i in jobs]
             parts = []
             for i, fut in enumerate(futures):
                 parts.append(fut.result())

@@ -1,8 +1,10 @@
 """The paper's experiment end to end (the computing part of ``lpvlane reproduce``).
 
 collect theta on the highway roads -> reduce (PCA, polytope) -> design ``lti``, ``lpv-full``,
-``lpv-reduced`` with identical synthesis settings -> run the interchange (three designs with the
-roll-limited speed control, LTI also at constant cruise speed) -> metrics in ``results.json``.
+``lpv-reduced`` with identical synthesis settings, and beside them the robust designs
+``lpv-reduced-robust``, ``lti-robust``, ``lqr-scheduled`` (issue #10) -> run the interchange
+(every design with the roll-limited speed control, LTI also at constant cruise speed) ->
+metrics in ``results.json``.
 Figures and the HTML page are built from these artefacts by :mod:`lpvlane.report` (a higher
 layer), which is what ``lpvlane reproduce`` calls next. Every stage's artefact is written to the output folder so any stage can be rerun alone.
 """
@@ -33,14 +35,25 @@ from lpvlane.sim.metrics import run_metrics
 from lpvlane.vehicle.params import load_vehicle
 from lpvlane.vehicle.tyre import load_tyre
 
-DESIGNS = {"lti": "lti", "lpv_reduced": "lpv-reduced", "lpv_full": "lpv-full"}
+#: The paper's three designs, then the robust designs of issue #10 beside them (same data,
+#: same loop; their own settings come from ``lpvlane.synthesis.design``). ``lpv-full-robust``
+#: (32 vertices, ~10 s) is left out of reproduce; ``lpvlane design`` and suites have it.
+PAPER_DESIGNS = {"lti": "lti", "lpv_reduced": "lpv-reduced", "lpv_full": "lpv-full"}
+ROBUST_DESIGNS = {"lpv_reduced_robust": "lpv-reduced-robust", "lti_robust": "lti-robust",
+                  "lqr_scheduled": "lqr-scheduled"}
+DESIGNS = PAPER_DESIGNS | ROBUST_DESIGNS
+#: Designs computed in the worker processes when ``workers > 1`` (the main process designs
+#: the others and simulates every run as soon as its design is there).
+WORKER_DESIGNS = ("lpv_full", "lpv_reduced_robust", "lqr_scheduled", "lti_robust")
 #: (run name, design, speed control) of the interchange runs.
 #: The fourth entry overrides loop settings of that run only: ``lpv_reduced_estimated`` is the
 #: paper's LPV-reduced controller scheduled on the online stiffness estimate (what a car has)
 #: instead of the plant's true stiffness, so the report shows both (issue #12).
 RUNS = (("lti", "lti", True, {}), ("lpv_reduced", "lpv_reduced", True, {}),
         ("lpv_reduced_estimated", "lpv_reduced", True, {"scheduling": "estimated"}),
-        ("lpv_full", "lpv_full", True, {}), ("lti_no_speed_control", "lti", False, {}))
+        ("lpv_full", "lpv_full", True, {}), ("lti_no_speed_control", "lti", False, {}),
+        ("lpv_reduced_robust", "lpv_reduced_robust", True, {}),
+        ("lti_robust", "lti_robust", True, {}), ("lqr_scheduled", "lqr_scheduled", True, {}))
 PAPER = {"ey_reduction_pct_claimed": 30, "box_vertices_full": 32, "box_vertices_reduced": 8,
          "simplex_candidates_full": 906192, "simplex_candidates_reduced": 5,
          "lti_design_speed_kph": 50, "curve_radius_m": 80, "plant": "CarSim"}
@@ -89,7 +102,7 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
     from lpvlane.experiments.design import design_record, design_vehicle, run_design
     from lpvlane.lpv.io import DESIGN_REQUIRED, read_reduction_dict
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     red = read_reduction_dict(red_json, DESIGN_REQUIRED)
     veh, plant = design_vehicle(red, vehicle, str(red_json))
     try:
@@ -97,12 +110,14 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
                        vehicle=vehicle)
     except (InfeasibleError, CertificateError) as exc:
         return {"ok": False, "error": " ".join(str(exc).split()),
-                "diagnosis": getattr(exc, "diagnosis", {}), "wall_s": time.perf_counter() - t0}
+                "diagnosis": getattr(exc, "diagnosis", {}), "wall_s": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - c0}
     summary = _synthesis_summary(d)
-    if summary.get("gamma_max") is None and d.n_vertices <= 8:
+    if summary.get("gamma_max") is None and d.n_vertices <= 8 and name in PAPER_DESIGNS:
         # The largest perturbation bound these vertices can certify at the common alpha: is
         # the data's gamma_required within reach of the theorem at all? (cheap for <= 8
-        # vertices; skipped for the 32-vertex box, whose gamma_required is 0 anyway).
+        # vertices; skipped for the 32-vertex box, whose gamma_required is 0 anyway, and for
+        # the robust designs, whose certificate is the residual product set).
         from lpvlane.synthesis import gamma_max, vertex_models
         from lpvlane.vehicle.lateral import lane_keeping_lpv
 
@@ -112,7 +127,8 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
             "invariant": (d.extra["bounded_invariant"].as_dict()
                           if d.extra.get("bounded_invariant") is not None
                           else d.invariant.as_dict() if d.invariant is not None else None),
-            "wall_s": time.perf_counter() - t0}
+            # CPU seconds of this process (the wall time also counts waiting for a core)
+            "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
 
 def _write_design(name: str, job: dict, out: Path) -> None:
@@ -134,11 +150,13 @@ def _fail_if_infeasible(designs: dict[str, dict]) -> None:
 
 def _record_design(name, job, synthesis, notes, prog, log) -> None:
     if job["ok"]:
-        synthesis[name] = dict(job["summary"], wall_s=job["wall_s"])
+        synthesis[name] = dict(job["summary"], wall_s=job["wall_s"], cpu_s=job.get("cpu_s"))
         s = job["summary"]
-        prog.say(f"design {DESIGNS[name]}: certified={s['certified']} alpha_max="
-                 f"{s['alpha_max']:.3g} compile {s['compile_s']:.3f} s solve {s['solve_s']:.3f} s "
-                 f"(wall {job['wall_s']:.1f} s)")
+        amax = "n/a" if s.get("alpha_max") is None else f"{s['alpha_max']:.3g}"
+        times = " ".join(f"{k} {s[k + '_s']:.3f} s" for k in ("compile", "solve")
+                         if isinstance(s.get(k + "_s"), (int, float)))
+        prog.say(f"design {DESIGNS[name]}: certified={s['certified']} alpha_max={amax} "
+                 f"{times} (wall {job['wall_s']:.1f} s)")
     else:
         synthesis[name] = {"certified": False, "error": job["error"],
                            "diagnosis": job["diagnosis"]}
@@ -247,75 +265,79 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
     tyre = load_tyre(veh.tyre)
     timings: dict[str, float] = {}
 
-    with prog.stage("collect") as info:
-        data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers)
-        theta_path = out / "theta.npz"
-        write_theta(theta_path, data)
-    timings["collect_s"] = info["wall_s"]
-    log.info("collect: %d samples in %.2f s", len(data["theta"]), info["wall_s"])
-
-    with prog.stage("reduce") as info:
-        run_reduce(theta_path, out / "reduction.json", m=st.reduce.m,
-                         polytope=st.reduce.polytope, normalization=st.reduce.normalization)
-    timings["reduce_s"] = info["wall_s"]
-    red_json = out / "reduction.json"
-    reduction = _reduction_summary(red_json)
-    log.info("reduce: %s", reduction)
-
-    # lpv-full (32 vertices, 528 LMIs) is by far the slowest stage; with workers > 1 it runs in
-    # a second process (which dies with this one and writes nothing) while the main one
-    # designs lti / lpv-reduced and simulates them.
-    syn_args = (red_json, theta_path, syn_settings, st.vehicle)
-    pool = None
-    pending = {}
-    if st.workers > 1:
-        pool = worker_pool(1)
-        pending["lpv_full"] = pool.submit(_design_job, "lpv_full", *syn_args, out)
+    # One process pool for the whole run (workers > 1): the collection's roads, then the
+    # designs of WORKER_DESIGNS, so the workers' imports and numba cache loads are paid once.
+    pool = worker_pool(st.workers) if st.workers > 1 else None
+    finished = False
     designs: dict[str, dict] = {}
     synthesis: dict[str, dict] = {}
     notes: list[str] = []
     results_runs: dict[str, dict] = {}
     sims = {}
     t_design = t_sim = 0.0
-    finished = False
     try:
-        for name in DESIGNS:
-            if name in pending:
-                continue
-            t0 = time.perf_counter()
-            designs[name] = _design_job(name, *syn_args, out)
-            _write_design(name, designs[name], out)
+        with prog.stage("collect") as info:
+            data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers, pool=pool)
+            theta_path = out / "theta.npz"
+            write_theta(theta_path, data)
+        timings["collect_s"] = info["wall_s"]
+        log.info("collect: %d samples in %.2f s", len(data["theta"]), info["wall_s"])
+
+        with prog.stage("reduce") as info:
+            run_reduce(theta_path, out / "reduction.json", m=st.reduce.m,
+                       polytope=st.reduce.polytope, normalization=st.reduce.normalization)
+        timings["reduce_s"] = info["wall_s"]
+        red_json = out / "reduction.json"
+        reduction = _reduction_summary(red_json)
+        log.info("reduce: %s", reduction)
+
+        # lpv-full (32 vertices) and the robust designs run in the workers while the main
+        # process designs lti / lpv-reduced and simulates each design as soon as it is there.
+        syn_args = (red_json, theta_path, syn_settings, st.vehicle)
+        pending = {} if pool is None else {
+            name: pool.submit(_design_job, name, *syn_args, out) for name in WORKER_DESIGNS}
+
+        def done(name: str, job: dict, t0: float) -> None:
+            nonlocal t_design, t_sim
+            designs[name] = job
+            _write_design(name, job, out)
             t_design += time.perf_counter() - t0
-            _record_design(name, designs[name], synthesis, notes, prog, log)
+            _record_design(name, job, synthesis, notes, prog, log)
             _fail_if_infeasible(designs)
-        t0 = time.perf_counter()
-        for run_name, design_name, speed_control, changes in RUNS:
-            if design_name in designs:
-                _run(run_name, design_name, speed_control, changes, designs, out, veh, tyre,
-                     road, st, results_runs, sims, notes, prog, log)
-        t_sim += time.perf_counter() - t0
-        for name, fut in pending.items():
-            t0 = time.perf_counter()
-            if not fut.done():  # say what the silence is (the heartbeat repeats it)
-                prog.say(f"waiting for design {DESIGNS[name]} (second process) ...")
-            designs[name] = fut.result()
-            _write_design(name, designs[name], out)
-            t_design += time.perf_counter() - t0
-            _record_design(name, designs[name], synthesis, notes, prog, log)
-            _fail_if_infeasible(designs)
-            t0 = time.perf_counter()
+            t1 = time.perf_counter()
             for run_name, design_name, speed_control, changes in RUNS:
                 if design_name == name:
                     _run(run_name, design_name, speed_control, changes, designs, out, veh,
                          tyre, road, st, results_runs, sims, notes, prog, log)
-            t_sim += time.perf_counter() - t0
+            t_sim += time.perf_counter() - t1
+
+        for name in DESIGNS:
+            if name not in pending:
+                t0 = time.perf_counter()
+                done(name, _design_job(name, *syn_args, out), t0)
+        if pending:
+            from concurrent.futures import FIRST_COMPLETED, wait
+
+            t0 = time.perf_counter()
+            waiting = {fut: name for name, fut in pending.items()}
+            while waiting:
+                ready, _ = wait(list(waiting), timeout=0.5, return_when=FIRST_COMPLETED)
+                if not ready:
+                    continue
+                for fut in ready:
+                    done(waiting.pop(fut), fut.result(), t0)
+                    t0 = time.perf_counter()
+                if waiting:  # say what the silence is (the heartbeat repeats it)
+                    prog.say("waiting for design(s) " + ", ".join(
+                        DESIGNS[n] for n in waiting.values()) + " (worker processes) ...")
         finished = True
     finally:
         if pool is not None:
-            if not finished:  # an error or Ctrl-C: do not wait minutes for the lpv-full worker
+            if not finished:  # an error or Ctrl-C: do not wait for the design workers
                 for proc in list(getattr(pool, "_processes", {}).values()):
                     proc.kill()
             pool.shutdown(wait=finished, cancel_futures=True)
+    synthesis = {name: synthesis[name] for name in DESIGNS if name in synthesis}
     timings["design_s"] = t_design  # main-process time spent designing or waiting for a design
     timings["simulate_s"] = t_sim
     results_runs = {name: results_runs[name] for name, *_ in RUNS if name in results_runs}
@@ -378,6 +400,11 @@ def _comparison(runs: dict) -> dict:
         out["ey_curve_rms_reduction_pct"] = pct(lti["ey_curve_rms_m"], lpv["ey_curve_rms_m"])
     if "ey_rms_m" in lti and "ey_rms_m" in full:
         out["ey_rms_reduction_full_pct"] = pct(lti["ey_rms_m"], full["ey_rms_m"])
+    for name in ROBUST_DESIGNS:  # the robust designs against the paper's LTI (issue #10)
+        rob = runs.get(name, {})
+        if "ey_rms_m" in lti and "ey_rms_m" in rob:
+            out[f"ey_rms_reduction_{name}_pct"] = pct(lti["ey_rms_m"], rob["ey_rms_m"])
+            out[f"ey_max_reduction_{name}_pct"] = pct(lti["ey_max_m"], rob["ey_max_m"])
     nsc = runs.get("lti_no_speed_control", {})
     if "roll_max_rad" in lti and "roll_max_rad" in nsc:
         out["roll_max_reduction_by_speed_control_pct"] = pct(nsc["roll_max_rad"], lti["roll_max_rad"])

@@ -24,8 +24,11 @@ from lpvlane.lpv.reduction import Reduction
 _DISPLAY = {"N/rad": (1e-3, "kN/rad"), "N s/(m rad)": (1e-3, "kN s/(m rad)")}
 
 
-def _save(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
-    return atomic_save_figure(fig, path, dpi=dpi, bbox_inches="tight")
+def _save(fig: Figure, path: str | Path, dpi: int = 150, tight_bbox: bool = False) -> Path:
+    # Figures laid out with tight_layout need no bbox_inches="tight" (which draws the whole
+    # figure a second time to measure it); only the 3-D eta figure (no tight_layout) uses it.
+    return atomic_save_figure(fig, path, dpi=dpi, **({"bbox_inches": "tight"} if tight_bbox
+                                                     else {}))
 
 
 def figure_vm(v_m: np.ndarray, m_chosen: int, path: str | Path) -> Path:
@@ -176,7 +179,7 @@ def figure_eta(h: np.ndarray, polytope: Simplex | Box, box: Box, path: str | Pat
     handles.insert(1, Line2D([0], [0], ls="", marker="o", color="tab:red",
                              label=f"{polytope.kind} vertices v1..v{len(v)}"))
     ax.legend(handles=handles, fontsize=8, loc="upper left")
-    return _save(fig, path)
+    return _save(fig, path, tight_bbox=True)
 
 
 def reduction_figures(red: Reduction, theta: np.ndarray, folder: str | Path,

@@ -100,6 +100,30 @@ def verdict_text(results: dict) -> list[str]:
     return out
 
 
+#: What the report says about the robust designs beside the paper's (issue #10).
+ROBUST_NOTE = (
+    "Beside the paper's three designs (lti, lpv_reduced, lpv_full; identical synthesis "
+    "settings, the paper's configuration) this run adds the robust designs of lpvlane on the "
+    "same data and loop: lpv_reduced_robust and lti_robust (their own robust settings, "
+    "certified over the residual product set) and lqr_scheduled (LQR at frozen speeds "
+    "interpolated in V_x). lpv-full-robust (32 vertices, about 10 s of synthesis) is left out "
+    "of reproduce to keep it short; `lpvlane design --design lpv-full-robust` and the "
+    "scenario suites have it. The paper's comparison above uses only the paper's designs.")
+
+
+def _robust_html(results: dict) -> str:
+    """The robust designs' sentence and their e_y change against the paper's LTI."""
+    names = [n for n in ("lpv_reduced_robust", "lti_robust", "lqr_scheduled")
+             if n in results.get("runs", {})]
+    if not names:
+        return ""
+    comp = results.get("comparison", {})
+    parts = [f"{n}: {_fmt(comp.get(f'ey_rms_reduction_{n}_pct'), '{:.1f}')} % RMS, "
+             f"{_fmt(comp.get(f'ey_max_reduction_{n}_pct'), '{:.1f}')} % max" for n in names]
+    return (f"<p>{html.escape(ROBUST_NOTE)}</p><p>e_y reduction against the paper's LTI "
+            f"(positive = better): {'; '.join(parts)}.</p>")
+
+
 def is_quick(results: dict) -> bool:
     """Whether results.json comes from a ``--quick`` run (its collection is QUICK_COLLECT)."""
     from lpvlane.experiments.collect import QUICK_COLLECT
@@ -268,6 +292,7 @@ roll and load transfer), checked against CommonRoad's multi-body model
 {_table(["quantity", "paper", "this run"], claim_rows)}
 {verdict}
 <h2>Interchange runs</h2>
+{_robust_html(results)}
 {_table(["run"] + [h for _, h, _, _ in RUN_COLUMNS], run_rows)}
 <h2>Certificates (numpy re-check of the LMIs, independent of the solver)</h2>
 {_table(["design"] + [h for _, h, _ in SYN_COLUMNS], syn_rows)}
