@@ -76,7 +76,15 @@ Tuning (defaults)
   camera noise biased the curve estimate by 8-25 % (development set: arcs R 120-250 m, an
   S-bend, BMW and Ford, tyres nominal and 15 % soft); 0.5 m/s at 0.02 m and about 1 m/s at
   0.05 m bring it to 4-10 % and RMS e_y within 1-3 % of true scheduling (without the
-  regression the soft tyre is 2.6x off). Noise-free a larger value only slows the
+  regression the soft tyre is 2.6x off). ``noise_variance_per_m = 200``: with camera noise
+  the steering jitters and the car's own transient response enters both regressions; their
+  variances x ``1 + (200 x noise std)^2`` (17 at 0.02 m, 101 at 0.05 m) lengthen the filter's
+  memory, so that early noisy updates at curve entry (a 17 % jump seen on R 150 m) no longer
+  dominate: on arcs R 140 / 170 m with 0.02 / 0.03 m noise, three noise seeds each, estimated
+  scheduling within 10 % of true in 6 of 6 runs (3 of 6 without), the other five
+  noisy development scenarios 0.90-1.0 x true; the price is a slower convergence from a
+  wrong nominal under noise (15 % soft tyres with 0.02 m noise on R 200 m: 2.0 x true
+  scheduling, 1.4 x without). Noise-free a larger ``sigma_vy`` only slows the
   convergence from a wrong nominal (tyres 15 % softer: e_y RMS 1.15 / 1.23 / 1.34 x true
   scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s).
 * ``steady_rate_1ps = 0.5`` 1/s, ``steady_s = 0.5`` s: on the development set (own scenarios:
@@ -130,9 +138,9 @@ SS_SIZE = 27
 (SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
  SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
  SP_RDREL, SP_TSTEADY, SP_LOAD, SP_HCG, SP_FZF0, SP_FZR0, SP_LTF, SP_LTR, SP_SCF,
- SP_SCR) = range(29)
+ SP_SCR, SP_VSCALE) = range(30)
 #: The spec tyre's coefficient array (:meth:`TyreParams.as_array`) follows the fixed slots.
-SP_TYRE = 29
+SP_TYRE = 30
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,8 @@ class StiffnessSettings:
     sigma_vy_mps : std of the camera-derived lateral velocity [m/s], (0, 5].
     sigma_vy_per_noise_1ps : added to ``sigma_vy_mps`` per metre of the camera's point noise
         std [m/s per m], [0, 1000].
+    noise_variance_per_m : both regressions' variances are multiplied by
+        ``1 + (noise_variance_per_m x camera point noise std)^2`` [1/m], [0, 1e4].
     sigma_heading_rad : std of the camera's heading error e_psi [rad], [0, 0.1] (enters
         ``v_y / V_x`` directly).
     use_lateral_velocity : use regression 2 (camera-derived v_y).
@@ -180,6 +190,7 @@ class StiffnessSettings:
     sigma_model_rad: float = 3e-4
     sigma_vy_mps: float = 0.2
     sigma_vy_per_noise_1ps: float = 15.0
+    noise_variance_per_m: float = 200.0
     sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
     vy_max_curvature_1pm: float = 0.014
@@ -206,6 +217,7 @@ class StiffnessSettings:
         check_range("sigma_vy_mps", self.sigma_vy_mps, 0.0, 5.0, low_open=True, context=c)
         check_range("sigma_vy_per_noise_1ps", self.sigma_vy_per_noise_1ps, 0.0, 1000.0,
                     context=c)
+        check_range("noise_variance_per_m", self.noise_variance_per_m, 0.0, 1e4, context=c)
         check_range("sigma_heading_rad", self.sigma_heading_rad, 0.0, 0.1, context=c)
         if not isinstance(self.use_lateral_velocity, bool):
             raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
@@ -284,7 +296,8 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     ``tyre`` (the plant's tyre type; its scaling factors are not used) gives the load
     dependence of the nominal stiffness (``settings.load_scheduled_nominal``); without it the
     nominal is constant. ``camera_noise_m`` (the camera's point noise std [m]) raises the
-    std of the camera-derived ``v_y`` by ``sigma_vy_per_noise_1ps`` per metre.
+    std of the camera-derived ``v_y`` by ``sigma_vy_per_noise_1ps`` per metre and scales both
+    regressions' variances (``noise_variance_per_m``).
     """
     st = settings
     load = st.load_scheduled_nominal and tyre is not None
@@ -302,6 +315,7 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_VMIN] = st.speed_min_mps
     p[SP_SIGMA] = st.sigma_model_rad
     p[SP_SIGMA_VY] = st.sigma_vy_mps + st.sigma_vy_per_noise_1ps * float(camera_noise_m)
+    p[SP_VSCALE] = 1.0 + (st.noise_variance_per_m * float(camera_noise_m)) ** 2
     p[SP_P0] = st.initial_std_rel
     p[SP_Q] = st.random_walk_rel
     p[SP_LOW] = st.bound_low_rel
@@ -478,7 +492,8 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         h0 = ff * wf0
         h1 = -fr * wr0
         y1 = 0.5 * (state[SS_ZA2] + state[SS_ZA2P])
-        _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], sig * sig)
+        vs = params[SP_VSCALE]
+        _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], vs * sig * sig)
         if (params[SP_USE_VY] > 0.5 and lane_valid > 0.5
                 and abs(state[SS_R2]) <= params[SP_VY_KMAX] * vx):
             # Regression 2: alpha_r = F_r w_r with the camera-derived lateral velocity.
@@ -486,7 +501,8 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
             y2 = 0.5 * (state[SS_ZR2] + state[SS_ZR2P])
             sv = params[SP_SIGMA_VY] / vx
             sp = params[SP_SIGMA_PSI]
-            _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR], sig * sig + sv * sv + sp * sp)
+            _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR],
+                       vs * (sig * sig + sv * sv + sp * sp))
         state[SS_UPDATES] += 1.0
     # Fallback and bounds (g is a compliance ratio: stiffness = nominal / g).
     ok = (math.isfinite(state[SS_GF]) and math.isfinite(state[SS_GR])
