@@ -201,11 +201,15 @@ def _phys_file(phys):
 
     veh = _vehicle_numbers(phys["veh"])
     off, sc, us, ve = phys["sched"]
-    return {"vehicle": veh, "gains": [k.tolist() for k in phys["gains"]], "P": np.eye(4).tolist(),
+    vt = theta_from(ve[:, 0], 72e3, 59e3)
+    a, b, _ = phys["lpv"].evaluate(vt)
+    return {"schema": "lpvlane.controller/2", "design": "lpv-reduced", "state_order": [],
+            "vertex_models": [{"A": ai.tolist(), "B": bi.tolist()} for ai, bi in zip(a, b)],
+            "tau": 1.0, "alpha": 0.5, "gamma": 0.0, "certificate": {},
+            "vehicle": veh, "gains": [k.tolist() for k in phys["gains"]], "P": np.eye(4).tolist(),
             "state_scale": list(phys["s"].state_scale),
             "normalization": {"offset": off.tolist(), "scale": sc.tolist()}, "U_s": us.tolist(),
-            "polytope": {"vertices_eta": ve.tolist(),
-                         "vertices_theta": theta_from(ve[:, 0], 72e3, 59e3).tolist()},
+            "polytope": {"vertices_eta": ve.tolist(), "vertices_theta": vt.tolist()},
             "invariant": json.loads(json.dumps(phys["inv"].as_dict()))}
 
 
@@ -292,3 +296,25 @@ def test_no_admissible_model_pushes_out_of_the_boundary(phys):
 
     assert worst_rate(inv.Pz) <= 1e-9
     assert worst_rate(1.6 * inv.Pz) > 0
+
+
+def test_run_check_picks_the_set_and_flags_exceedance(phys):
+    import pandas as pd
+
+    from lpvlane.synthesis.residual import run_invariant_check
+
+    data = _phys_file(phys)
+    n = 50
+
+    def run(v, ey):
+        return pd.DataFrame({"vx_mps": np.full(n, v), "cf_axle_nprad": 72e3,
+                             "cr_axle_nprad": 59e3, "kappa_road_1pm": 0.005,
+                             "e_y_m": np.linspace(0, ey, n), "e_yL_m": 0.0, "de_y_mps": 0.0,
+                             "e_psi_rad": 0.0, "yaw_rate_radps": 0.0, "steer_rad": 0.01})
+
+    bound = phys["inv"].e_y_max_m
+    ok = run_invariant_check(data, run(20.0, 0.5 * bound))
+    assert ok["in_set"] and not ok["exceeded"] and ok["ey_bound_m"] == bound
+    assert run_invariant_check(data, run(20.0, 1.1 * bound))["exceeded"]
+    fast = run_invariant_check(data, run(27.0, 0.1))
+    assert not fast["in_set"] and fast["why_outside"]
