@@ -648,6 +648,15 @@ def cli_verify(args: Any) -> int:
           + (f", certified coverage of the collected data {100 * cov:.1f} %"
              if cov is not None else "")
           + f": certified = {rep.certified}")
+    inv = read_controller_json(args.controller).get("invariant") or {}
+    if "lambda" in inv:  # the bounded-disturbance lane bound (re-checked above)
+        vr = inv["speed_range_mps"]
+        caps = "".join(f", <= {c['e_y_max_m']:.3f} m up to {c['speed_max_mps'] * 3.6:.1f} km/h"
+                       for c in inv.get("by_speed_cap") or [])
+        print(f"  lane bound |e_y| <= {inv['e_y_max_m']:.3f} m for V {vr[0]:.1f}-{vr[1]:.1f} m/s"
+              f"{caps} ({inv.get('vertex_set')}; |kappa| <= {inv['kappa_max_1pm']:.4g} 1/m"
+              + (f", V^2 |kappa| <= {inv['ay_max_mps2']:.3g} m/s^2" if inv.get("ay_max_mps2")
+                 else "") + ")")
     for r in rep.reasons:
         print(f"  fails: {r}")
     return 0 if rep.certified else 1
