@@ -4,7 +4,9 @@ Vertex sets (synthetic data as in tests/synthesis, default SynthesisSettings, Cl
 1 (lti), m+1 = 4 (enclosing simplex of the reduced eta box), 2^m = 8 (reduced box) and
 2^5 = 32 (lpv-full box of theta). "build" is lpvlane's coefficient assembly, "compile" CVXPY's
 canonicalisation on the first solve, "solve" the solver's own time; "resolve" is a second solve
-with a changed alpha (cp.Parameter: no re-compilation).
+with a changed alpha (cp.Parameter: no re-compilation). "LMIs" counts the vertex set's pair
+conditions, "solved" those handed to the solver (vertices with identical (A, B) share a gain,
+``lmi.build_problem``: the 32-vertex box has 16 distinct models, 136 LMIs).
 
 Run: ``python benchmarks/bench_synthesis.py [REPRODUCE_DIR]``. With the output folder of
 ``lpvlane reproduce`` the vertex sets are the real ones (tight simplex, reduced eta box and
@@ -41,7 +43,8 @@ def measure(lpv, vt, s, repeats: int = 3) -> dict:
         t1 = time.perf_counter()
         prob.solve(0.9 * s.alpha, s.gamma, s)
         resolve = time.perf_counter() - t1
-        row = {"vertices": len(vt), "lmis": prob.lmi_count, "build_s": build,
+        row = {"vertices": len(vt), "lmis": prob.lmi_count, "solved": prob.lmi_solved,
+               "build_s": build,
                "compile_s": out.compile_s, "solve_s": out.solve_s, "resolve_s": resolve,
                "status": out.status}
         row["total_s"] = build + out.compile_s + out.solve_s
@@ -84,12 +87,12 @@ def main() -> int:
                                        box["theta_box"]["upper"]).vertices,
         }
     rows = {}
-    print(f"{'vertex set':24s} {'LMIs':>5s} {'build':>7s} {'compile':>8s} {'solve':>7s} "
-          f"{'total':>7s} {'resolve':>8s}  status")
+    print(f"{'vertex set':24s} {'LMIs':>5s} {'solved':>6s} {'build':>7s} {'compile':>8s} "
+          f"{'solve':>7s} {'total':>7s} {'resolve':>8s}  status")
     for name, vt in sets.items():
         r = measure(lpv, vt, s, repeats=1 if len(vt) > 10 else 3)
         rows[name] = r
-        print(f"{name:24s} {r['lmis']:5d} {r['build_s']:7.3f} {r['compile_s']:8.3f} "
+        print(f"{name:24s} {r['lmis']:5d} {r['solved']:6d} {r['build_s']:7.3f} {r['compile_s']:8.3f} "
               f"{r['solve_s']:7.3f} {r['total_s']:7.3f} {r['resolve_s']:8.3f}  {r['status']}")
     full = rows["2^5 = 32 (full box)"]["total_s"]
     for name in ("m+1 = 4 (simplex)", "2^m = 8 (reduced box)"):
