@@ -61,10 +61,11 @@ class FeedforwardSettings:
         R 1000 m (RMS e_y 0.5 mm vs 5 mm at 0.3 s), within 1 mm of the best on the interchange.
     max_preview_m : cap of the preview distance [m], [0, 100] (inside the camera's view).
     curvature_filter_s : time constant of the first-order low-pass of the previewed curvature
-        [s], [0, 2], or None (default) for ``filter_per_noise_s_per_m`` x the camera's point
+        [s], [0, 2], or None (default) for ``curvature_filter_per_noise`` x the camera's point
         noise std (0 for a noise-free camera); the preview is lengthened by the same time so
         that a curvature ramp (a clothoid) arrives without lag.
-    filter_per_noise_s_per_m : [s/m], [0, 100]. Default 10 s/m (0.2 s at 0.02 m, 0.5 s at
+    curvature_filter_per_noise : low-pass time per metre of camera point noise std [s/m],
+        [0, 100]. Default 10 s/m (0.2 s at 0.02 m, 0.5 s at
         0.05 m). The cubic's curvature at a few metres is noisy (std 1.5e-3 / 3.8e-3 1/m at
         5 m for 0.02 / 0.05 m point noise with the default camera), which the feed-forward
         turns into steering noise (about 5 rad per 1/m): on the development set (arcs R 180 and
@@ -77,7 +78,7 @@ class FeedforwardSettings:
     preview_s: float = 0.15
     max_preview_m: float = 30.0
     curvature_filter_s: float | None = None
-    filter_per_noise_s_per_m: float = 10.0
+    curvature_filter_per_noise: float = 10.0
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
@@ -85,14 +86,14 @@ class FeedforwardSettings:
         if self.curvature_filter_s is not None:
             check_range("curvature_filter_s", self.curvature_filter_s, 0.0, 2.0,
                         context="FeedforwardSettings")
-        check_range("filter_per_noise_s_per_m", self.filter_per_noise_s_per_m, 0.0, 100.0,
+        check_range("curvature_filter_per_noise", self.curvature_filter_per_noise, 0.0, 100.0,
                     context="FeedforwardSettings")
 
     def filter_time_s(self, camera_noise_m: float) -> float:
         """Curvature low-pass time constant [s] for a camera with this point noise std [m]."""
         if self.curvature_filter_s is not None:
             return float(self.curvature_filter_s)
-        return min(2.0, self.filter_per_noise_s_per_m * float(camera_noise_m))
+        return min(2.0, self.curvature_filter_per_noise * float(camera_noise_m))
 
 
 def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,

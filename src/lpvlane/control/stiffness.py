@@ -69,14 +69,14 @@ Tuning (defaults)
   model error; ``ay_max_mps2 = 6``: the secant stiffness drops by > 10 % above ~0.6 g.
 * ``sigma_model_rad = 3e-4``: std of the error of regression 1 (lumping of the four wheels,
   relaxation, the secant/tangent difference at moderate a_y).
-* ``sigma_vy_mps = 0.2`` + ``sigma_vy_per_noise_1ps = 15`` x the camera's point noise std:
+* ``sigma_vy_mps = 0.1`` + ``sigma_vy_per_noise_1ps = 15`` x the camera's point noise std:
   std of the camera-derived ``v_y``; regression 2 gets
   ``sigma_model^2 + (sigma_vy / V_x)^2 + sigma_heading^2``. With camera noise the closed loop
   correlates the v_y error with the regressor (errors in variables): at 0.2 m/s a 0.02-0.05 m
   camera noise biased the curve estimate by 8-25 % (development set: arcs R 120-250 m, an
   S-bend, BMW and Ford, tyres nominal and 15 % soft); 0.5 m/s at 0.02 m and about 1 m/s at
   0.05 m bring it to 4-10 % and RMS e_y within 1-3 % of true scheduling (without the
-  regression the soft tyre is 2.6x off). ``noise_variance_per_m = 200``: with camera noise
+  regression the soft tyre is 2.6x off). ``noise_variance_1pm = 200``: with camera noise
   the steering jitters and the car's own transient response enters both regressions; their
   variances x ``1 + (200 x noise std)^2`` (17 at 0.02 m, 101 at 0.05 m) lengthen the filter's
   memory, so that early noisy updates at curve entry (a 17 % jump seen on R 150 m) no longer
@@ -84,9 +84,10 @@ Tuning (defaults)
   scheduling within 10 % of true in 6 of 6 runs (3 of 6 without), the other five
   noisy development scenarios 0.90-1.0 x true; the price is a slower convergence from a
   wrong nominal under noise (15 % soft tyres with 0.02 m noise on R 200 m: 2.0 x true
-  scheduling, 1.4 x without). Noise-free a larger ``sigma_vy`` only slows the
-  convergence from a wrong nominal (tyres 15 % softer: e_y RMS 1.15 / 1.23 / 1.34 x true
-  scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s).
+  scheduling, 1.4 x without; measured with ``sigma_vy_mps = 0.2``). Noise-free a larger
+  ``sigma_vy`` only slows the convergence from a wrong nominal (tyres 15 % softer: e_y RMS
+  1.15 / 1.23 / 1.34 x true scheduling on R 120 m at 0.1 / 0.2 / 0.3 m/s; with the noise
+  terms above 0.1 is as good as 0.2 on the noisy development scenarios).
 * ``steady_rate_1ps = 0.5`` 1/s, ``steady_s = 0.5`` s: on the development set (own scenarios:
   lane changes 2.5-5 m at 60-120 km/h, arcs R 60-250 m, S-bends, a highway, three vehicles,
   payload, tyres +-15 %) the lane changes no longer update at all (they are transients
@@ -161,8 +162,8 @@ class StiffnessSettings:
     sigma_vy_mps : std of the camera-derived lateral velocity [m/s], (0, 5].
     sigma_vy_per_noise_1ps : added to ``sigma_vy_mps`` per metre of the camera's point noise
         std [m/s per m], [0, 1000].
-    noise_variance_per_m : both regressions' variances are multiplied by
-        ``1 + (noise_variance_per_m x camera point noise std)^2`` [1/m], [0, 1e4].
+    noise_variance_1pm : both regressions' variances are multiplied by
+        ``1 + (noise_variance_1pm x camera point noise std)^2`` [1/m], [0, 1e4].
     sigma_heading_rad : std of the camera's heading error e_psi [rad], [0, 0.1] (enters
         ``v_y / V_x`` directly).
     use_lateral_velocity : use regression 2 (camera-derived v_y).
@@ -188,9 +189,9 @@ class StiffnessSettings:
     ay_max_mps2: float = 6.0
     speed_min_mps: float = 5.0
     sigma_model_rad: float = 3e-4
-    sigma_vy_mps: float = 0.2
+    sigma_vy_mps: float = 0.1
     sigma_vy_per_noise_1ps: float = 15.0
-    noise_variance_per_m: float = 200.0
+    noise_variance_1pm: float = 200.0
     sigma_heading_rad: float = 1e-3
     use_lateral_velocity: bool = True
     vy_max_curvature_1pm: float = 0.014
@@ -217,7 +218,7 @@ class StiffnessSettings:
         check_range("sigma_vy_mps", self.sigma_vy_mps, 0.0, 5.0, low_open=True, context=c)
         check_range("sigma_vy_per_noise_1ps", self.sigma_vy_per_noise_1ps, 0.0, 1000.0,
                     context=c)
-        check_range("noise_variance_per_m", self.noise_variance_per_m, 0.0, 1e4, context=c)
+        check_range("noise_variance_1pm", self.noise_variance_1pm, 0.0, 1e4, context=c)
         check_range("sigma_heading_rad", self.sigma_heading_rad, 0.0, 0.1, context=c)
         if not isinstance(self.use_lateral_velocity, bool):
             raise ParameterError("use_lateral_velocity", self.use_lateral_velocity,
@@ -297,7 +298,7 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     dependence of the nominal stiffness (``settings.load_scheduled_nominal``); without it the
     nominal is constant. ``camera_noise_m`` (the camera's point noise std [m]) raises the
     std of the camera-derived ``v_y`` by ``sigma_vy_per_noise_1ps`` per metre and scales both
-    regressions' variances (``noise_variance_per_m``).
+    regressions' variances (``noise_variance_1pm``).
     """
     st = settings
     load = st.load_scheduled_nominal and tyre is not None
@@ -315,7 +316,7 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_VMIN] = st.speed_min_mps
     p[SP_SIGMA] = st.sigma_model_rad
     p[SP_SIGMA_VY] = st.sigma_vy_mps + st.sigma_vy_per_noise_1ps * float(camera_noise_m)
-    p[SP_VSCALE] = 1.0 + (st.noise_variance_per_m * float(camera_noise_m)) ** 2
+    p[SP_VSCALE] = 1.0 + (st.noise_variance_1pm * float(camera_noise_m)) ** 2
     p[SP_P0] = st.initial_std_rel
     p[SP_Q] = st.random_walk_rel
     p[SP_LOW] = st.bound_low_rel
