@@ -13,7 +13,7 @@ from lpvlane.synthesis.design import DESIGN_KINDS, design, vertex_models
 from lpvlane.synthesis.export import load_controller
 from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
 
-FAST = SynthesisSettings(delay_margin_max_s=0.04)
+FAST = SynthesisSettings(delay_margin_max_s=0.04, alpha_search_max=2.0)  # short bisections
 
 
 @pytest.fixture(scope="module")
@@ -120,3 +120,29 @@ def test_pdlf_never_worse_than_common_p(setup):
                 lookahead_m=veh.lookahead_m, alpha_hi=2.0, rel_tol=0.2)
     assert r["common"]["gamma"] is not None and r["pdlf"]["gamma"] is not None
     assert r["pdlf"]["gamma"] <= r["common"]["gamma"] * (1 + 1e-4)
+
+
+def test_delay_aware_reduced_robust_meets_compensated_target(setup):
+    """lpv-reduced-robust: redesigned (input weight doubled) until every vertex meets the
+    compensated-loop latency target; the per-vertex margins go to controller.json, re-checked."""
+    from lpvlane.synthesis.design import meets_compensated_target
+
+    veh, lpv, theta, red = setup
+    d = design("lpv-reduced-robust", red, lpv, FAST, theta)
+    da = d.extra["delay_aware"]
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    assert da["target_met"] == meets_compensated_target(A, B, E, d.gains.reshape(-1, 4), FAST)
+    comp = d.extra["delay_margin"]["compensated"]
+    if da["target_met"]:
+        assert min(comp["vertex_max_steps"]) * comp["dt_s"] >= FAST.compensated_target_s - 1e-9
+    data = controller_dict(d, veh, red)
+    assert verify_controller_json(data).certified
+    bad = dict(data, delay_margin=dict(data["delay_margin"], compensated=dict(
+        comp, vertex_max_steps=[v + 3 for v in comp["vertex_max_steps"]])))
+    assert not verify_controller_json(bad).certified
+    # an unreachable target: redesigned once with the doubled input weight, reported as missed
+    hard = FAST.replace(compensated_target_s=0.9, delay_redesigns=1)
+    d2 = design("lpv-reduced-robust", red, lpv, hard, theta, with_delay_margin=False)
+    assert d2.extra["delay_aware"] == {**d2.extra["delay_aware"], "redesigns": 1,
+                                       "target_met": False, "input_weight": 2.0}
+    assert d2.settings.cost_input_weight == 2.0 and not np.allclose(d2.gains, d.gains)
