@@ -42,9 +42,10 @@ PAPER_DESIGNS = {"lti": "lti", "lpv_reduced": "lpv-reduced", "lpv_full": "lpv-fu
 ROBUST_DESIGNS = {"lpv_reduced_robust": "lpv-reduced-robust", "lti_robust": "lti-robust",
                   "lqr_scheduled": "lqr-scheduled"}
 DESIGNS = PAPER_DESIGNS | ROBUST_DESIGNS
-#: Designs computed in the worker processes when ``workers > 1`` (the main process designs
-#: the others and simulates every run as soon as its design is there).
-WORKER_DESIGNS = ("lpv_full", "lpv_reduced_robust", "lqr_scheduled", "lti_robust")
+#: Designs computed in the worker processes when ``workers > 1``, longest first (measured CPU
+#: seconds); the main process designs the others and simulates every run as soon as its
+#: design is there.
+WORKER_DESIGNS = ("lqr_scheduled", "lpv_reduced_robust", "lpv_full", "lti_robust")
 #: (run name, design, speed control) of the interchange runs.
 #: The fourth entry overrides loop settings of that run only: ``lpv_reduced_estimated`` is the
 #: paper's LPV-reduced controller scheduled on the online stiffness estimate (what a car has)
@@ -186,8 +187,11 @@ def _run(run_name, design_name, speed_control, loop_changes, designs, out, veh, 
         return
     res.to_parquet(out / "runs" / f"{run_name}.parquet")
     sims[run_name] = res
-    m = results_runs[run_name] = run_metrics(
-        res, controller=out / "controllers" / f"{design_name}.json")  # + certified coverage
+    from lpvlane.synthesis.residual import run_invariant_check
+
+    cpath = out / "controllers" / f"{design_name}.json"
+    m = results_runs[run_name] = run_metrics(res, controller=cpath)  # + certified coverage
+    m["invariant_check"] = run_invariant_check(cpath, res)
     prog.say(f"run {run_name}: e_y rms {m['ey_rms_m']:.3f} m max {m['ey_max_m']:.3f} m, "
              f"roll max {np.degrees(m['roll_max_rad']):.2f} deg, wall {m['wall_s']:.2f} s, "
              f"certified coverage {100 * m['coverage']:.1f} %")
@@ -427,7 +431,7 @@ def _invariant_checks(designs: dict, runs: dict) -> dict:
         # The ellipsoid is certified only if the PCA-error assumption holds on the data.
         # Certified for the real vehicle: the bounded-disturbance ellipsoid over the residual
         # product set (#11); the decay-based bound only if the paper's gamma check holds.
-        entry["certified"] = (inv.get("vertex_set") == "residual product set"
+        entry["certified"] = (inv.get("vertex_set") in ("physical set", "residual product set")
                               if "lambda" in inv else bool(d["summary"].get("gamma_holds")))
         entry["kind"] = inv.get("kind", "decay certificate + Cauchy-Schwarz")
         entry["disturbance_set"] = (inv.get("disturbance") or {}).get("statement")
@@ -438,5 +442,7 @@ def _invariant_checks(designs: dict, runs: dict) -> dict:
         if m.get("eyl_max_m") is not None:
             entry["within_bounds"] = bool(m["eyl_max_m"] <= inv["e_yL_max_m"]
                                           and m["ey_max_m"] <= inv["e_y_max_m"])
+        # The bound that applies to the run (tightest stored ellipsoid whose set holds it).
+        entry["run_check"] = m.get("invariant_check")
         out[name] = entry
     return out
