@@ -99,15 +99,16 @@ class SynthesisSettings:
         Default 0.9.
     robust_cost_state_weights, robust_cost_input_weight : 4 floats, float
         LQ weights of the robust designs (``lti-robust``, ``lpv-reduced-robust``,
-        ``lpv-full-robust``; :meth:`robust`). Default ``(0.025, 0.0025, 0.25, 0.0625)`` and 1,
-        the paper mode's: measured on ROBUST's development set (21 scenarios, 3 vehicles,
-        100 ms camera latency, the loop's defaults incl. feed-forward and latency
-        compensation; docs/synthesis.md section 11) against the e_yL weights 0.05 and 0.25
-        (the previous default), the paper's weights had the lowest RMS e_y (geometric mean of
-        the ratio to the best baseline 0.76 / 0.82 / 1.04) and the largest compensated-loop
-        delay margins (150-400 / 150-400 / 140-390 ms per vertex). With the feed-forward the
-        feedback mostly amplifies the feed-forward's transient and residual, so more e_yL weight
-        (higher gains) costs RMS at 60-100 km/h.
+        ``lpv-full-robust``; :meth:`robust`). Default ``(0.025, 0.001, 0.25, 0.0625)`` and 1:
+        the paper mode's with the de_y weight 2.5 times lower (de_y is the one state no sensor
+        measures: the estimator's alpha-beta rate from the 20 Hz camera). Measured on ROBUST's
+        development set (21 scenarios, 3 vehicles, 100 ms camera latency, the loop's defaults
+        incl. feed-forward and latency compensation; docs/synthesis.md section 11):
+        geometric mean of RMS e_y over the best baseline 0.70 (paper weights 0.77, de_y weight
+        0.0005 0.73, 0.01 0.98; e_yL weight 0.05 0.82, 0.25 1.04, the previous default), with
+        the same number of scenarios more than 10 % worse than the best baseline as the paper's
+        (4 of 21). With the feed-forward doing the steering, more feedback mostly amplifies the
+        feed-forward's transient and residual and the estimation error.
     lqr_state_weights, lqr_input_weight : 4 floats, float
         Q and R of the ``lqr-scheduled`` baseline. Default ``(1, 0.1, 10, 0.1)`` and 500
         (the latency probe's LQR).
@@ -166,7 +167,7 @@ class SynthesisSettings:
     gamma_search_max: float = 50.0
     bisection_rel_tol: float = 0.05
     gamma_backoff: float = 0.9
-    robust_cost_state_weights: tuple[float, float, float, float] = (0.025, 0.0025, 0.25, 0.0625)
+    robust_cost_state_weights: tuple[float, float, float, float] = (0.025, 0.001, 0.25, 0.0625)
     robust_cost_input_weight: float = 1.0
     lqr_state_weights: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 0.1)
     lqr_input_weight: float = 500.0
