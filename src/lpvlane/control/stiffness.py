@@ -34,6 +34,11 @@ of ``v_y`` bias the regressions there by 5-15 %, which the filter, fed at 100 Hz
 errors, took for information (a lane change moved the estimate by 5-13 % and doubled the
 feed-forward's RMS e_y). The relative threshold lets the end of a curve-entry clothoid count.
 
+Tried and rejected: identifying only the understeer combination (regression 1) with the
+front/rear ratio from the prior (a prior correlation of 0.9-0.97 between ``g_f`` and ``g_r``):
+the effective front/rear ratio in curves is not the nominal's (load transfer, the tyres'
+offsets), and arcs came out 1.2-3.7 x the true-scheduling RMS e_y with the feed-forward.
+
 Load-scheduled nominal (``load_scheduled_nominal``): the axle stiffness of a tyre depends on its
 load, which moves with braking and accelerating (``m h a_x / L`` between the axles: +-4-7 % of
 the axle stiffness at 1-1.5 m/s^2, every curve entry and exit with the roll-limited speed) and
