@@ -318,3 +318,32 @@ def test_run_check_picks_the_set_and_flags_exceedance(phys):
     assert run_invariant_check(data, run(20.0, 1.1 * bound))["exceeded"]
     fast = run_invariant_check(data, run(27.0, 0.1))
     assert not fast["in_set"] and fast["why_outside"]
+
+
+def test_speed_local_pairs_reproduce_the_closed_loop(phys):
+    """The relaxation behind physical_pairs: A_cl(theta) = sum_i alpha_i sum_jj' beta_j beta_j'
+    (A_ij + B_j K_ij') exactly (B depends on 2Cf only), so pairs within a speed vertex suffice."""
+    from lpvlane.synthesis.invariant import affine_gains, physical_pairs, speed_polygon
+
+    pset, lpv = phys["pset"], phys["lpv"]
+    vt = pset.vertices_theta
+    A, B, _ = lpv.evaluate(vt)
+    K = affine_gains(phys["gains"], vt, *phys["sched"])
+    nk = pset.stiffness_vertices_nprad.shape[0]
+    pairs = physical_pairs(pset, B, one_gain=False)
+    assert len(pairs) == 3 * nk * (nk + 1) // 2 and all(i // nk == j // nk for i, j in pairs)
+    vu = speed_polygon(pset.speed_range_mps, pset.n_tangents)
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        v = rng.uniform(*V_RANGE)
+        alpha = np.linalg.lstsq(np.vstack([vu.T, np.ones(3)]), np.array([v, 1 / v, 1.0]),
+                                rcond=None)[0]
+        beta = rng.dirichlet([1.0] * nk)
+        cf, cr = beta @ pset.stiffness_vertices_nprad
+        th = theta_from(v, cf, cr)
+        a, b, _ = lpv.evaluate(th)
+        direct = a + b @ affine_gains(phys["gains"], th[None], *phys["sched"])[0]
+        pair_sum = sum(alpha[i] * beta[j] * beta[jj] * (A[i * nk + j] + B[i * nk + j]
+                                                         @ K[i * nk + jj])
+                       for i in range(3) for j in range(nk) for jj in range(nk))
+        assert np.allclose(direct, pair_sum, rtol=1e-9, atol=1e-9)

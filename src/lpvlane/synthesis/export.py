@@ -477,7 +477,8 @@ def _check_physical_invariant(ctx: VerifyContext, inv: dict, pz, lam, vr, km, lk
     """Physical-set ellipsoid (and every ``by_speed_cap`` entry): vertices rebuilt from the
     stated speed range and stiffness polygon, models from the vehicle numbers, the gains as
     the affine map of the stored simplex (or the one gain), then the LMIs and bounds."""
-    from lpvlane.synthesis.invariant import PhysicalSet, affine_gains, curvature_disturbance_set
+    from lpvlane.synthesis.invariant import (PhysicalSet, affine_gains,
+                                             curvature_disturbance_set, physical_pairs)
 
     d = ctx.data
     try:
@@ -512,7 +513,10 @@ def _check_physical_invariant(ctx: VerifyContext, inv: dict, pz, lam, vr, km, lk
         dist = curvature_disturbance_set(
             lambda v: model_from_numbers(ctx.vehicle, [v, 1.0, 1.0, 1.0, 1.0])[2],
             ps.speed_range_mps, km, lk, ay)
-        out += _invariant_reasons(name, entry, a, b, k, p, lm, dist, lk, ctx.state_scale)
+        # pairs from the rebuilt models' structure (B of the stiffness vertex only)
+        pairs = physical_pairs(ps, b, sched[3] is None)
+        out += _invariant_reasons(name, entry, a, b, k, p, lm, dist, lk, ctx.state_scale,
+                                  None, pairs)
     return out
 
 

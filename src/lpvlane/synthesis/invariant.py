@@ -628,6 +628,28 @@ class PhysicalSet:
                                  "n_tangents") from None
 
 
+def physical_pairs(pset: PhysicalSet, B: np.ndarray, one_gain: bool) -> list[tuple[int, int]]:
+    """The LMI pairs over ``pset.vertices_theta`` (vertex ``i * k + j``: speed vertex i,
+    stiffness vertex j).
+
+    With product weights ``alpha_i beta_j`` the closed loop is ``sum_i alpha_i sum_{j, j'}
+    beta_j beta_j' (A_ij + B_j K_ij')`` when B depends on the stiffness vertex only (B = B(2Cf)
+    in the lane-keeping model; checked on ``B``): linear in alpha, so the pairwise relaxation
+    is needed only among vertices of the same speed vertex, ``(n_speed) k (k+1)/2`` pairs
+    instead of all. One gain: the loop is affine, the vertex conditions suffice. Otherwise
+    all pairs.
+    """
+    nv = pset.vertices_theta.shape[0]
+    if one_gain:
+        return [(i, i) for i in range(nv)]
+    k = pset.stiffness_vertices_nprad.shape[0]
+    b = np.asarray(B, float).reshape(nv // k, k, -1)
+    if np.allclose(b, b[:1], rtol=1e-12, atol=0.0):
+        return [(i * k + j, i * k + jj) for i in range(nv // k) for j in range(k)
+                for jj in range(j, k)]
+    return [(i, j) for i in range(nv) for j in range(i, nv)]
+
+
 def physical_set(theta: np.ndarray, speed_range_mps: tuple[float, float] | None = None,
                  stiffness_margin_rel: float = STIFFNESS_MARGIN_REL,
                  n_tangents: int = N_TANGENTS) -> PhysicalSet:

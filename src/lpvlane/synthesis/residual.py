@@ -692,18 +692,15 @@ def physical_invariant(A_of, gains, sched, theta: np.ndarray, e_of_speed,
 
     from lpvlane.synthesis.invariant import (SPEED_CAP_MARGIN, PhysicalSet, affine_gains,
                                              bounded_invariant, curvature_disturbance_set,
-                                             physical_set)
+                                             physical_pairs, physical_set)
 
     pset = physical_set(theta, speed_range_mps)
-    # One gain: the closed loop is affine in theta, the vertex conditions suffice; scheduled
-    # gains: pairwise over all vertices (the loop is quadratic in the product weights).
-    nv = pset.vertices_theta.shape[0]
-    pairs = [(i, i) for i in range(nv)] if sched[3] is None else None
 
     def one(ps: PhysicalSet, **kw2):
         vt = ps.vertices_theta
         A, B = A_of(vt)
         k = affine_gains(gains, vt, *sched)
+        pairs = physical_pairs(ps, B, sched[3] is None)
         dist = curvature_disturbance_set(e_of_speed, ps.speed_range_mps, kappa_max_1pm,
                                          lookahead_m, ay_max_mps2)
         return bounded_invariant(A, B, k, dist, lookahead_m, state_scale, set_name="physical set",
