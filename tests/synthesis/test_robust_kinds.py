@@ -99,6 +99,10 @@ def test_certified_l2_gain_bounds_frozen_norms(setup):
                              lookahead_m=veh.lookahead_m) is None
     data = controller_dict(d, veh, red)
     assert verify_controller_json(data).certified
+    # a dropped output channel (scale inf) written as null by a strict JSON writer still reads
+    strict = dict(data, l2_gain=dict(data["l2_gain"], output_scale=[
+        None if not np.isfinite(v) else v for v in data["l2_gain"]["output_scale"]]))
+    assert None in strict["l2_gain"]["output_scale"] and verify_controller_json(strict).certified
     bad = dict(data, l2_gain=dict(data["l2_gain"], gamma=0.5 * fv.max()))
     assert not verify_controller_json(bad).certified
 

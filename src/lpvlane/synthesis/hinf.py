@@ -217,7 +217,8 @@ def verify_l2_gain(ctx, rep) -> list[str]:
     P = np.asarray(lg["P"], float)
     if P.shape != (4, 4) or np.linalg.eigvalsh(0.5 * (P + P.T))[0] <= 0:
         return ["l2_gain: P is not a positive definite 4 x 4 matrix"]
+    # a dropped channel (scale inf) reads back as null from strict JSON writers
+    scale = [np.inf if v is None else float(v) for v in lg["output_scale"]]
     lam = recheck_l2_gain(ctx.A, ctx.B, Ew, K, np.arange(K.shape[0]), P, float(lg["gamma"]),
-                          float(lg["alpha"]), float(ctx.vehicle["lookahead_m"]),
-                          lg["output_scale"])
+                          float(lg["alpha"]), float(ctx.vehicle["lookahead_m"]), scale)
     return [] if lam < 0 else [f"l2_gain: max eig = {lam:.3e} >= 0 (gamma {lg['gamma']:.4g})"]
