@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     for group, sel in (("inside", inside), ("inside, model's loop", ideal)):
         if sel:
             worst = max(sel, key=lambda r: r["ey_sim_max_m"] / r["ey_bound_m"])
-            print(f"  {group}: max |e_y| / bound = {worst['ey_sim_max_m'] / worst['ey_bound_m']:.3f}"
+            frac = worst["ey_sim_max_m"] / worst["ey_bound_m"]
+            print(f"  {group}: max |e_y| / bound = {frac:.3f}"
                   f" ({worst['scenario']} {worst['controller']}: {worst['ey_sim_max_m']:.3f} m of "
                   f"{worst['ey_bound_m']:.3f} m); bound / |e_y| from "
                   f"{min(r['ey_bound_over_sim'] for r in sel):.2f} to "
