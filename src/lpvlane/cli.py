@@ -208,7 +208,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from lpvlane.experiments.common import Progress
     from lpvlane.experiments.config import load_settings, paper_settings, quick
     from lpvlane.experiments.reproduce import reproduce
-    from lpvlane.report.build import build_report
+    from lpvlane.report.build import build_report, draw_figures
 
     st = load_settings(args.config, base=paper_settings())
     if args.quick:
@@ -217,9 +217,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         # The report is built in the run's staging folder, before it is swapped in.
         suite = getattr(args, "suite", None)
+        # The figures are drawn while the last (robust) designs run, the page at the end.
+        drawn: dict[str, str] = {}
         results = reproduce(st, args.out, prog,
                             finish=lambda d: build_report(d, suite_dir=suite,
-                                                          final_dir=args.out))
+                                                          final_dir=args.out,
+                                                          figures=drawn or None),
+                            early=lambda d, sd: drawn.update(draw_figures(d, sd)))
         page = Path(args.out) / "report.html"
     finally:
         prog.close()

@@ -45,7 +45,7 @@ DESIGNS = PAPER_DESIGNS | ROBUST_DESIGNS
 #: Designs computed in the worker processes when ``workers > 1``, longest first (measured CPU
 #: seconds); the main process designs the others and simulates every run as soon as its
 #: design is there.
-WORKER_DESIGNS = ("lqr_scheduled", "lpv_reduced_robust", "lpv_full", "lti_robust")
+WORKER_DESIGNS = ("lqr_scheduled", "lpv_full", "lpv_reduced_robust", "lti_robust")
 #: (run name, design, speed control) of the interchange runs.
 #: The fourth entry overrides loop settings of that run only: ``lpv_reduced_estimated`` is the
 #: paper's LPV-reduced controller scheduled on the online stiffness estimate (what a car has)
@@ -215,13 +215,16 @@ def reproduce_inputs(settings: ReproduceSettings) -> dict[str, str]:
 
 def reproduce(settings: ReproduceSettings, out_dir: str | Path,
               progress: Progress | None = None,
-              finish: Callable[[Path], object] | None = None) -> dict:
+              finish: Callable[[Path], object] | None = None,
+              early: Callable[[Path, dict], object] | None = None) -> dict:
     """Run the whole experiment into ``out_dir``; returns the content of ``results.json``.
 
     The folder is written through :class:`lpvlane.outdir.OutputFolder`: checked for
     writability first, locked against a second run, every artefact written into a staging
     folder and swapped in at the end with a manifest (a killed run leaves the previous complete
-    run, or a folder marked incomplete). ``finish(staging)`` (the report) runs before the swap.
+    run, or a folder marked incomplete). ``finish(staging)`` (the report) runs before the swap;
+    ``early(staging, settings_dict)`` (the report's figures) runs as soon as the paper's
+    designs are simulated, while the robust designs are still being computed.
 
     Raises
     ------
@@ -234,7 +237,8 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
     except ParameterError as exc:
         raise ParameterError("road", settings.road, exc.allowed, "reproduce settings") from None
     with OutputFolder(out_final, "reproduce", inputs=reproduce_inputs(settings)) as folder:
-        results = _reproduce_into(settings, folder.staging, progress or Progress(False))
+        results = _reproduce_into(settings, folder.staging, progress or Progress(False),
+                                  early)
         if finish is not None:
             with (progress or Progress(False)).stage("report"):
                 finish(folder.staging)
@@ -243,19 +247,21 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
     return results
 
 
-def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress) -> dict:
+def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
+                    early: Callable[[Path, dict], object] | None = None) -> dict:
     for sub in ("controllers", "runs", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     log = _logger(out)
     try:
-        return _stages(settings, out, prog, log)
+        return _stages(settings, out, prog, log, early)
     finally:
         for h in list(log.handlers):
             log.removeHandler(h)
             h.close()
 
 
-def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger) -> dict:
+def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger,
+            early: Callable[[Path, dict], object] | None = None) -> dict:
     from lpvlane.experiments.reduce import run_reduce
 
     t_start = time.perf_counter()
@@ -302,7 +308,7 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             name: pool.submit(_design_job, name, *syn_args, out) for name in WORKER_DESIGNS}
 
         def done(name: str, job: dict, t0: float) -> None:
-            nonlocal t_design, t_sim
+            nonlocal t_design, t_sim, early
             designs[name] = job
             _write_design(name, job, out)
             t_design += time.perf_counter() - t0
@@ -314,6 +320,10 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
                     _run(run_name, design_name, speed_control, changes, designs, out, veh,
                          tyre, road, st, results_runs, sims, notes, prog, log)
             t_sim += time.perf_counter() - t1
+            if early is not None and all(n in designs for n in PAPER_DESIGNS):
+                with prog.stage("figures"):  # while the workers still design
+                    early(out, settings_dict(st))
+                early = None
 
         for name in DESIGNS:
             if name not in pending:

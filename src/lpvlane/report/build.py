@@ -70,34 +70,26 @@ def find_suite(out: Path, suite_dir: str | Path | None = None) -> Path | None:
     return None
 
 
-def build_report(out_dir: str | Path, suite_dir: str | Path | None = None,
-                 final_dir: str | Path | None = None) -> Path:
-    """Draw every figure into ``OUT/figures`` and write ``OUT/report.html``.
+#: The interchange runs the figures draw (the paper's designs); other runs are in the tables.
+FIGURE_RUNS: tuple[str, ...] = ("lti", "lpv_reduced", "lpv_full", "lti_no_speed_control")
 
-    Parameters
-    ----------
-    out_dir : the folder of ``lpvlane reproduce`` (or its staging folder).
-    suite_dir : a scenario-suite output folder to link (default: ``FINAL/suite`` if present).
-    final_dir : where report.html will be read from once the run is committed (default
-        ``out_dir``); links to files outside the run are relative to it.
+
+def draw_figures(out_dir: str | Path, settings: dict) -> dict[str, str]:
+    """Draw every figure of the report into ``OUT/figures``; returns {caption: relative path}.
+
+    Needs ``theta.npz``, ``reduction.json`` and the ``runs/*.parquet`` of :data:`FIGURE_RUNS`
+    (not results.json): ``lpvlane reproduce`` calls it as soon as the paper's runs exist, while
+    the robust designs are still being computed, and hands the result to :func:`build_report`.
+    ``settings`` is the run's settings dict (road preset, speed plan).
     """
     from lpvlane.experiments.collect import read_theta
 
     out = Path(out_dir)
-    res_path = out / "results.json"
-    if not res_path.exists():
-        raise ConfigError(f"{res_path} not found: run `lpvlane reproduce --out {out}` first")
-    results = json.loads(res_path.read_text())
-    final = Path(final_dir) if final_dir is not None else out
-    suite = find_suite(final, suite_dir)  # a wrong --suite fails before any drawing
-    if suite is not None:
-        suite = suite.resolve()
     sims = {}
-    for name in results.get("runs", {}):
+    for name in FIGURE_RUNS:
         p = out / "runs" / f"{name}.parquet"
         if p.exists():
             sims[name] = SimResult.from_parquet(p)
-    settings = results.get("settings", {})
     preset = settings.get("road", "interchange")
     road = get_road(preset)
     label = rf.road_label(road, preset)
@@ -105,8 +97,7 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None,
     fig_dir = out / "figures"
     figures = _reduction_figures(out, data, sims)
     with_sc = {k: v for k, v in sims.items() if k in ("lti", "lpv_reduced", "lpv_full")}
-    everything = {k: v for k, v in sims.items()
-                  if k in ("lti", "lpv_reduced", "lpv_full", "lti_no_speed_control")}
+    everything = dict(sims)
     if everything:
         rf.plot_trajectories(road, everything, fig_dir / "trajectories.png", label)
         figures[f"Road {label} and the global trajectories of every run (dashed: LTI without "
@@ -132,6 +123,34 @@ def build_report(out_dir: str | Path, suite_dir: str | Path | None = None,
         figures["Speed and roll angle: LPV reduced with the roll-limited speed control vs LTI "
                 "at constant cruise speed, with the roll bound phi_max"] = \
             "figures/speed_roll.png"
+    return figures
+
+
+def build_report(out_dir: str | Path, suite_dir: str | Path | None = None,
+                 final_dir: str | Path | None = None,
+                 figures: dict[str, str] | None = None) -> Path:
+    """Draw every figure into ``OUT/figures`` and write ``OUT/report.html``.
+
+    Parameters
+    ----------
+    out_dir : the folder of ``lpvlane reproduce`` (or its staging folder).
+    suite_dir : a scenario-suite output folder to link (default: ``FINAL/suite`` if present).
+    final_dir : where report.html will be read from once the run is committed (default
+        ``out_dir``); links to files outside the run are relative to it.
+    figures : the result of :func:`draw_figures` on this folder when already drawn (reproduce
+        draws them while its last designs run); None draws them now.
+    """
+    out = Path(out_dir)
+    res_path = out / "results.json"
+    if not res_path.exists():
+        raise ConfigError(f"{res_path} not found: run `lpvlane reproduce --out {out}` first")
+    results = json.loads(res_path.read_text())
+    final = Path(final_dir) if final_dir is not None else out
+    suite = find_suite(final, suite_dir)  # a wrong --suite fails before any drawing
+    if suite is not None:
+        suite = suite.resolve()
+    if figures is None:
+        figures = draw_figures(out, results.get("settings", {}))
     campaign = None
     if (out / "campaign.json").exists():
         try:
