@@ -255,9 +255,18 @@ def write_report(out_dir: str | Path, results: dict, figures: dict[str, str],
     ]
     inv_rows = []
     for name, inv in results.get("invariant", {}).items():
+        rc = inv.get("run_check") or {}  # the bound that applies to this run (its speeds)
+        cap = rc.get("speed_cap_kph")
+        run_bound = _fmt(rc.get("ey_bound_m"), "{:.3f}") + (
+            f" (&lt;= {cap:g} km/h)" if isinstance(cap, (int, float)) else "")
+        inside = _fmt(rc.get("in_set"), "{}") if rc.get("in_set", True) else html.escape(
+            "False: " + "; ".join(str(w) for w in rc.get("why_outside") or []))
         inv_rows.append([html.escape(name), _fmt(inv.get("eyl_bound_m"), "{:.3f}"),
                          _fmt(inv.get("eyl_sim_max_m"), "{:.3f}"),
                          _fmt(inv.get("ey_bound_m"), "{:.3f}"), _fmt(inv.get("ey_sim_max_m"), "{:.3f}"),
+                         run_bound if rc else "&ndash;",
+                         _fmt(rc.get("ey_bound_over_sim"), "{:.2f}") if rc else "&ndash;",
+                         inside if rc else "&ndash;",
                          _fmt(inv.get("within_bounds"), "{}"), _fmt(inv.get("certified"), "{}")])
     figs = "".join(
         f'<figure><img src="{html.escape(p)}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}'
@@ -297,7 +306,7 @@ roll and load transfer), checked against CommonRoad's multi-body model
 <h2>Certificates (numpy re-check of the LMIs, independent of the solver)</h2>
 {_table(["design"] + [h for _, h, _ in SYN_COLUMNS], syn_rows)}
 <h2>Robust invariance: certified bounds vs simulated peaks</h2>
-{_table(["design", "bound |e_yL| [m]", "sim max |e_yL| [m]", "bound |e_y| [m]", "sim max |e_y| [m]", "peaks within bounds", "bounds certified (gamma holds)"], inv_rows) if inv_rows else "<p>not computed</p>"}
+{_table(["design", "bound |e_yL| [m]", "sim max |e_yL| [m]", "bound |e_y| [m]", "sim max |e_y| [m]", "bound |e_y| for this run [m]", "bound / sim", "run inside the set", "peaks within bounds", "bounds certified"], inv_rows) if inv_rows else "<p>not computed</p>"}
 <h2>Figures</h2>
 {figs}
 {_campaign_html(campaign)}
