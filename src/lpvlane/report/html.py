@@ -104,9 +104,9 @@ def verdict_text(results: dict) -> list[str]:
 ROBUST_NOTE = (
     "Beside the paper's three designs (lti, lpv_reduced, lpv_full; identical synthesis "
     "settings, the paper's configuration) this run adds the robust designs of lpvlane on the "
-    "same data and loop: lpv_reduced_robust and lti_robust (their own robust settings, "
-    "certified over the residual product set) and lqr_scheduled (LQR at frozen speeds "
-    "interpolated in V_x). lpv-full-robust (32 vertices, about 10 s of synthesis) is left out "
+    "same data and loop: lpv_reduced_robust and lti_robust (their own robust settings and "
+    "delay-margin certificates) and lqr_scheduled (LQR at frozen speeds interpolated in "
+    "V_x). lpv-full-robust (32 vertices, about 10 s of synthesis) is left out "
     "of reproduce to keep it short; `lpvlane design --design lpv-full-robust` and the "
     "scenario suites have it. The paper's comparison above uses only the paper's designs.")
 
