@@ -3,8 +3,11 @@
 import numpy as np
 import pytest
 
-from lpvlane.control.feedforward import (CurvatureFeedforward, FeedforwardSettings,
-                                         curvature_at, feedforward_reference, pack_lpv)
+from lpvlane.control.feedforward import (MODEL_STATE_SIZE, REF_CURRENT, REF_STEADY,
+                                         CurvatureFeedforward, FeedforwardSettings,
+                                         curvature_at, feedforward_command,
+                                         feedforward_model_step, feedforward_reference,
+                                         pack_lpv)
 from lpvlane.errors import ParameterError
 from lpvlane.road.camera import LaneMeasurement
 from lpvlane.vehicle import load_vehicle
@@ -66,8 +69,41 @@ def test_preview_curvature_from_the_camera_cubic():
     assert FeedforwardSettings().filter_time_s(0.05) == pytest.approx(0.5)
 
 
+def test_reference_modes():
+    theta = np.array([22.0, 1.0e5, 1.0e5 / 22.0, 1.1e5, 1.1e5 / 22.0])
+    kp, kn = 1 / 150, 1 / 400
+    ref_p, ref_n, out = np.zeros(5), np.zeros(5), np.zeros(5)
+    assert feedforward_reference(COEF, theta, kp, L, ref_p)
+    assert feedforward_reference(COEF, theta, kn, L, ref_n)
+    assert feedforward_command(COEF, theta, kp, kn, L, REF_STEADY, out)
+    assert np.array_equal(out, ref_p)
+    # "current": the state reference of the curvature under the car, previewed steering.
+    assert feedforward_command(COEF, theta, kp, kn, L, REF_CURRENT, out)
+    assert np.allclose(out[:4], ref_n[:4], rtol=1e-12) and out[4] == pytest.approx(ref_p[4])
+    # "model": starts at x_ss(kappa_now); on a constant bend the reference model (steering
+    # lag 0.05 s, leak 0.5 s) settles at the equilibrium and stays there; a step of the
+    # curvature moves it continuously (no jump), bounded.
+    zr = np.zeros(MODEL_STATE_SIZE)
+    assert feedforward_model_step(COEF, theta, kp, kn, L, 0.01, 0.05, 0.5, zr, out)
+    assert np.allclose(out[:4], ref_n[:4]) and out[4] == pytest.approx(ref_p[4])
+    first = out[:4].copy()
+    assert feedforward_model_step(COEF, theta, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
+    assert np.max(np.abs(out[:4] - first)) < 0.2 * np.max(np.abs(ref_p[:4] - first))
+    for _ in range(1500):
+        assert feedforward_model_step(COEF, theta, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
+        assert np.max(np.abs(out[:4])) < 10 * np.max(np.abs(ref_p[:4]))
+    assert np.allclose(out, ref_p, rtol=1e-6, atol=1e-9)
+    bad = np.array([20.0, 0.0, 0.0, 6e4, 3e3])  # singular: reset and no feed-forward
+    assert not feedforward_model_step(COEF, bad, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
+    assert np.all(zr == 0.0) and np.all(out == 0.0)
+
+
 def test_bad_settings():
     with pytest.raises(ParameterError, match="preview_s"):
         FeedforwardSettings(preview_s=-1.0)
+    with pytest.raises(ParameterError, match="reference"):
+        FeedforwardSettings(reference="previewed")
+    with pytest.raises(ParameterError, match="reference_leak_s"):
+        FeedforwardSettings(reference_leak_s=0.0)
     with pytest.raises(ParameterError, match="latency_s"):
         CurvatureFeedforward(lane_keeping_lpv(VEH), L, latency_s=2.0)

@@ -30,7 +30,31 @@ Numba kernels (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
   equilibrium system is singular. ``coef`` (LPV_COEF_SIZE = 168,) is the affine model packed by
   :func:`pack_lpv`: ``[A0 (4x4), A (5x4x4), B0 (4), B (5x4), E0 (4x2), E (5x4x2)]`` row-major;
   ``theta`` (5,) = ``[V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]``.
+* ``feedforward_command(coef, theta, kappa_p, kappa_now, lookahead_m, mode, out) -> bool``:
+  ``out`` = ``[x_ref (4), delta_ss]`` of the reference mode ``mode`` (an index into
+  :data:`REFERENCE_MODES`); the loops steer ``K (x_hat - x_ref) + delta_ss``.
 * ``curvature_at(c0, c1, c2, c3, x_m) -> float``: curvature of the camera cubic at body x.
+
+Reference of the feedback (``FeedforwardSettings.reference``)
+------------------------------------------------------------
+``"steady"`` (default): ``x_ref = x_ss(kappa_p)``, the equilibrium of the PREVIEWED curvature,
+so the whole command ``delta_ss(kappa_p) - K x_ss(kappa_p)`` is previewed. On a clothoid the
+state reference then runs ``preview`` ahead of any state the car can have and the feedback
+``K (x - x_ss(kappa_p))`` pushes against it by ``K x1 (kappa_p - kappa_now)``, a term that
+grows with the gains. ``"current"``: ``x_ref = x_ss(kappa_now)`` at the curvature under the
+car NOW (read ``V_x (latency + filter time)`` ahead of the capture point), only
+``delta_ss(kappa_p)`` is previewed. This is the 2-DOF structure with the reference model
+``x_ref' = A x_ref + B u_ref + B_phi varphi(kappa_now)``, ``u_ref = delta_ss(kappa_p) +
+K (x_ref - x_ss(kappa_now))`` stabilised by the loop's own gain (an open-loop reference model is
+a double integrator in ``e_y``, ``e_psi`` and drifts): the command
+``u_ref + K (x - x_ref)`` equals ``delta_ss(kappa_p) + K (x - x_ss(kappa_now))`` whatever
+``x_ref`` is, so no reference state needs integrating. ``"model"``: the 2-DOF reference with
+an open-loop model, ``x_ref' = A x_ref + B delta_ref + B_phi varphi(kappa_now)
+- (x_ref - x_ss(kappa_now)) / reference_leak_s``, ``delta_ref`` the feed-forward steering
+``delta_ss(kappa_p)`` through the vehicle's steering lag (:func:`feedforward_model_step`), so
+the feedback acts only on the mismatch between the car and what the feed-forward alone would
+make of it. All modes have the same steady state on a bend of constant curvature
+(``e_y = 0``).
 """
 
 from __future__ import annotations
@@ -42,11 +66,16 @@ import numba
 import numpy as np
 
 from lpvlane.errors import ParameterError
-from lpvlane.validation import check_range
+from lpvlane.validation import check_choice, check_range
 from lpvlane.vehicle.lateral import AffineLPV
 
 LPV_N, LPV_L = 4, 5
 LPV_COEF_SIZE = 16 + 80 + 4 + 20 + 8 + 40
+#: Allowed values of ``FeedforwardSettings.reference`` (the kernel's ``mode`` is the index).
+REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "model")
+REF_STEADY, REF_CURRENT, REF_MODEL = 0, 1, 2
+#: Size of the reference model's state (``feedforward_model_step``'s ``zr``).
+MODEL_STATE_SIZE = LPV_N + 2
 
 
 @dataclass(frozen=True)
@@ -73,12 +102,20 @@ class FeedforwardSettings:
         noise without it drove a car off the road in 4 s; noise-free it costs 2-3x the
         millimetre RMS of lane changes (a lag the longer preview only partly undoes), so it is
         off there.
+    reference : state reference of the feedback, ``"steady"`` (default; ``x_ss`` of the
+        previewed curvature), ``"current"`` (``x_ss`` of the curvature under the car) or
+        ``"model"`` (the state of the model driven by the feed-forward steering); see the
+        module docstring.
+    reference_leak_s : relaxation time of the ``"model"`` reference towards
+        ``x_ss(kappa_now)`` [s], [0.05, 60] (bounds its free e_y / e_psi integrators).
     """
 
     preview_s: float = 0.15
     max_preview_m: float = 30.0
     curvature_filter_s: float | None = None
     curvature_filter_per_noise: float = 10.0
+    reference: str = "steady"
+    reference_leak_s: float = 1.0
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
@@ -88,6 +125,14 @@ class FeedforwardSettings:
                         context="FeedforwardSettings")
         check_range("curvature_filter_per_noise", self.curvature_filter_per_noise, 0.0, 100.0,
                     context="FeedforwardSettings")
+        check_choice("reference", self.reference, REFERENCE_MODES, context="FeedforwardSettings")
+        check_range("reference_leak_s", self.reference_leak_s, 0.05, 60.0,
+                    context="FeedforwardSettings")
+
+    @property
+    def reference_mode(self) -> int:
+        """Kernel code of :attr:`reference` (its index in :data:`REFERENCE_MODES`)."""
+        return REFERENCE_MODES.index(self.reference)
 
     def filter_time_s(self, camera_noise_m: float) -> float:
         """Curvature low-pass time constant [s] for a camera with this point noise std [m]."""
@@ -101,6 +146,19 @@ def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_
     """Distance ahead of the camera's capture point where the curvature is read [m]."""
     st = settings
     return min(speed_mps * (latency_s + st.preview_s + filter_s), st.max_preview_m)
+
+
+def model_steer_lag_s(steer_time_constant_s: float) -> float:
+    """Steering lag of the ``"model"`` reference [s]: the vehicle's actuator time constant,
+    at least 1 ms."""
+    return max(float(steer_time_constant_s), 1e-3)
+
+
+def current_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
+                       filter_s: float) -> float:
+    """Distance ahead of the capture point of the curvature under the car now [m] (the
+    frame's age plus the low-pass lag), for ``reference = "current"``."""
+    return min(speed_mps * (latency_s + filter_s), settings.max_preview_m)
 
 
 @numba.njit(cache=True)
@@ -166,26 +224,20 @@ def _solve_inplace(m: np.ndarray, b: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
-                          lookahead_m: float, out: np.ndarray) -> bool:
-    """Equilibrium ``[x_ss, delta_ss]`` with zero CG offset on curvature ``kappa_1pm``."""
+def _model_at(coef: np.ndarray, theta: np.ndarray, ab: np.ndarray, e: np.ndarray) -> None:
+    """``ab[:4, :4] = A(theta)``, ``ab[:4, 4] = B(theta)``, ``e = B_phi(theta)`` (4, 2)."""
     n = LPV_N
-    m = np.zeros((n + 1, n + 1))
-    rhs = np.zeros(n + 1)
     o_a = 16
     o_b0 = o_a + 80
     o_b = o_b0 + 4
     o_e0 = o_b + 20
     o_e = o_e0 + 8
-    vx = theta[0]
-    phi0 = vx * kappa_1pm
-    phi1 = -lookahead_m * kappa_1pm
     for i in range(n):
         for j in range(n):
             v = coef[i * n + j]
             for p in range(LPV_L):
                 v += theta[p] * coef[o_a + p * 16 + i * n + j]
-            m[i, j] = v
+            ab[i, j] = v
         bv = coef[o_b0 + i]
         e0 = coef[o_e0 + i * 2]
         e1 = coef[o_e0 + i * 2 + 1]
@@ -193,8 +245,116 @@ def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
             bv += theta[p] * coef[o_b + p * 4 + i]
             e0 += theta[p] * coef[o_e + p * 8 + i * 2]
             e1 += theta[p] * coef[o_e + p * 8 + i * 2 + 1]
-        m[i, n] = bv
-        rhs[i] = -(e0 * phi0 + e1 * phi1)
+        ab[i, n] = bv
+        e[i, 0] = e0
+        e[i, 1] = e1
+
+
+@numba.njit(cache=True)
+def _model_rhs(ab, e, z, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, dz) -> None:
+    """Right-hand side of the reference model (state ``z`` = [x_ref (4), delta_ref])."""
+    n = LPV_N
+    for i in range(n):
+        v = ab[i, n] * z[n] + e[i, 0] * phi0 + e[i, 1] * phi1 - (z[i] - x_now[i]) / tau_leak_s
+        for j in range(n):
+            v += ab[i, j] * z[j]
+        dz[i] = v
+    dz[n] = (d_target - z[n]) / tau_act_s
+
+
+@numba.njit(cache=True)
+def feedforward_model_step(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
+                           kappa_now_1pm: float, lookahead_m: float, dt_s: float,
+                           tau_act_s: float, tau_leak_s: float, zr: np.ndarray,
+                           out: np.ndarray) -> bool:
+    """One control step of the ``"model"`` reference: ``out = [x_ref (4), delta_ss]``.
+
+    ``zr`` (6,) = ``[x_ref (4), delta_ref, started]`` is the reference model's state: the
+    lane-keeping model at ``theta`` driven by ``delta_ss(kappa_p)`` through the steering lag
+    ``tau_act_s`` and by the road ``varphi(kappa_now)``, relaxed towards ``x_ss(kappa_now)``
+    with time constant ``tau_leak_s`` (bounds the model's two free integrators, e_y and
+    e_psi), integrated over ``dt_s`` by RK4 (sub-steps of h |A| <= 1). The first call starts
+    it at ``x_ss(kappa_now)``; a singular model resets it (and returns False, zeros).
+    """
+    n = LPV_N
+    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
+    if not ok:
+        for i in range(n + 2):
+            zr[i] = 0.0
+        return False
+    x_now = np.empty(n)
+    for i in range(n):
+        x_now[i] = kappa_now_1pm * out[i]
+    d_target = kappa_p_1pm * out[n]
+    if zr[n + 1] == 0.0:
+        for i in range(n):
+            zr[i] = x_now[i]
+        zr[n] = kappa_now_1pm * out[n]
+        zr[n + 1] = 1.0
+    else:
+        ab = np.zeros((n, n + 1))
+        e = np.zeros((n, 2))
+        _model_at(coef, theta, ab, e)
+        phi0 = theta[0] * kappa_now_1pm
+        phi1 = -lookahead_m * kappa_now_1pm
+        rate = 1.0 / tau_leak_s + 1.0 / tau_act_s
+        for i in range(n):
+            row = 0.0
+            for j in range(n):
+                row += abs(ab[i, j])
+            rate = max(rate, row + 1.0 / tau_leak_s)
+        n_sub = max(1, int(math.ceil(dt_s * rate)))
+        h = dt_s / n_sub
+        z = np.empty(n + 1)
+        k1 = np.empty(n + 1)
+        k2 = np.empty(n + 1)
+        k3 = np.empty(n + 1)
+        k4 = np.empty(n + 1)
+        tmp = np.empty(n + 1)
+        for i in range(n + 1):
+            z[i] = zr[i]
+        for _ in range(n_sub):
+            _model_rhs(ab, e, z, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k1)
+            for i in range(n + 1):
+                tmp[i] = z[i] + 0.5 * h * k1[i]
+            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k2)
+            for i in range(n + 1):
+                tmp[i] = z[i] + 0.5 * h * k2[i]
+            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k3)
+            for i in range(n + 1):
+                tmp[i] = z[i] + h * k3[i]
+            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k4)
+            for i in range(n + 1):
+                z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for i in range(n + 1):
+            zr[i] = z[i]
+    for i in range(n):
+        out[i] = zr[i]
+    out[n] = d_target
+    for i in range(n + 1):
+        if not math.isfinite(out[i]):
+            for j in range(n + 2):
+                zr[j] = 0.0
+            for j in range(n + 1):
+                out[j] = 0.0
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
+                          lookahead_m: float, out: np.ndarray) -> bool:
+    """Equilibrium ``[x_ss, delta_ss]`` with zero CG offset on curvature ``kappa_1pm``."""
+    n = LPV_N
+    m = np.zeros((n + 1, n + 1))
+    rhs = np.zeros(n + 1)
+    e = np.zeros((n, 2))
+    _model_at(coef, theta, m, e)
+    vx = theta[0]
+    phi0 = vx * kappa_1pm
+    phi1 = -lookahead_m * kappa_1pm
+    for i in range(n):
+        rhs[i] = -(e[i, 0] * phi0 + e[i, 1] * phi1)
     m[n, 0] = 1.0
     m[n, 2] = -lookahead_m
     rhs[n] = -0.5 * lookahead_m * lookahead_m * kappa_1pm
@@ -211,6 +371,22 @@ def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
     return ok
 
 
+@numba.njit(cache=True)
+def feedforward_command(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
+                        kappa_now_1pm: float, lookahead_m: float, mode: int,
+                        out: np.ndarray) -> bool:
+    """``out = [x_ref (4), delta_ss]`` of reference mode ``mode`` (``REF_*``): steering
+    ``delta_ss(kappa_p)`` and the feedback's state reference, ``x_ss(kappa_p)`` (steady) or
+    ``x_ss(kappa_now)`` (current; the equilibrium is linear in kappa, one solve)."""
+    if mode == REF_STEADY:
+        return feedforward_reference(coef, theta, kappa_p_1pm, lookahead_m, out)
+    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
+    for i in range(LPV_N):
+        out[i] *= kappa_now_1pm
+    out[LPV_N] *= kappa_p_1pm
+    return ok
+
+
 class CurvatureFeedforward:
     """Python wrapper: reference state and steering from a camera frame (one per run).
 
@@ -222,11 +398,14 @@ class CurvatureFeedforward:
     latency_s : assumed camera latency [s] (the frame is that old).
     camera_noise_m : the camera's point noise std [m] (sets the curvature low-pass, see
         :meth:`FeedforwardSettings.filter_time_s`).
+    steer_lag_s : steering-actuator time constant of the ``"model"`` reference [s]
+        (:func:`model_steer_lag_s`).
     """
 
     def __init__(self, lpv: AffineLPV, lookahead_m: float,
                  settings: FeedforwardSettings = FeedforwardSettings(),
-                 latency_s: float = 0.0, camera_noise_m: float = 0.0) -> None:
+                 latency_s: float = 0.0, camera_noise_m: float = 0.0,
+                 steer_lag_s: float = 0.05) -> None:
         self.coef = pack_lpv(lpv)
         self.lookahead_m = float(lookahead_m)
         self.settings = settings
@@ -234,6 +413,9 @@ class CurvatureFeedforward:
         self.filter_s = settings.filter_time_s(camera_noise_m)
         self.singular = 0
         self._kappa = 0.0
+        self._kappa_now = 0.0
+        self.steer_lag_s = model_steer_lag_s(steer_lag_s)
+        self._zr = np.zeros(MODEL_STATE_SIZE)
         self._out = np.zeros(LPV_N + 1)
 
     def preview_curvature(self, frame, speed_mps: float, dt_s: float) -> float:
@@ -247,10 +429,34 @@ class CurvatureFeedforward:
         self._kappa = float(curvature_lowpass(self._kappa, k, float(dt_s), self.filter_s))
         return self._kappa
 
-    def reference(self, theta: np.ndarray, kappa_1pm: float) -> tuple[np.ndarray, float]:
-        """(x_ss (4,), delta_ss [rad]) for curvature ``kappa_1pm`` at ``theta``."""
-        ok = feedforward_reference(self.coef, np.asarray(theta, float), float(kappa_1pm),
-                                   self.lookahead_m, self._out)
+    def current_curvature(self, frame, speed_mps: float, dt_s: float) -> float:
+        """Low-passed curvature [1/m] under the car now (``reference = "current"``; 0 for
+        ``"steady"``, which does not use it); call once per control step of ``dt_s``."""
+        if self.settings.reference_mode == REF_STEADY:
+            return 0.0
+        k = 0.0
+        if frame is not None and frame.valid:
+            x = current_distance_m(self.settings, speed_mps, self.latency_s, self.filter_s)
+            c = frame.coefficients
+            k = float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x))
+        self._kappa_now = float(curvature_lowpass(self._kappa_now, k, float(dt_s),
+                                                  self.filter_s))
+        return self._kappa_now
+
+    def reference(self, theta: np.ndarray, kappa_1pm: float, kappa_now_1pm: float = 0.0,
+                  dt_s: float = 0.01) -> tuple[np.ndarray, float]:
+        """(x_ref (4,), delta_ss [rad]) for the previewed curvature ``kappa_1pm`` (and, for
+        ``reference = "current"`` / ``"model"``, the curvature under the car
+        ``kappa_now_1pm``) at ``theta``; ``"model"`` advances its reference by ``dt_s``."""
+        th = np.asarray(theta, float)
+        if self.settings.reference_mode == REF_MODEL:
+            ok = feedforward_model_step(self.coef, th, float(kappa_1pm), float(kappa_now_1pm),
+                                        self.lookahead_m, float(dt_s), self.steer_lag_s,
+                                        self.settings.reference_leak_s, self._zr, self._out)
+        else:
+            ok = feedforward_command(self.coef, th, float(kappa_1pm), float(kappa_now_1pm),
+                                     self.lookahead_m, self.settings.reference_mode,
+                                     self._out)
         if not ok:
             self.singular += 1
         return self._out[:LPV_N].copy(), float(self._out[LPV_N])

@@ -18,15 +18,16 @@ One control step
 4. scheduling vector ``theta = [V_x, 2C_f, 2C_f/V_x, 2C_r, 2C_r/V_x]`` from the estimate
    (``scheduling = "estimated"``) or from the plant's true axle stiffness (``"true"``, with
    the optional ``stiffness_noise_rel``);
-5. steering ``delta = K(theta) (x - x_ss) + delta_ss`` with the curvature feed-forward's
-   reference (``x_ss = 0``, ``delta_ss = 0`` when ``feedforward`` is off), clipped;
+5. steering ``delta = K(theta) (x - x_ref) + delta_ss`` with the curvature feed-forward's
+   reference (``x_ref = 0``, ``delta_ss = 0`` when ``feedforward`` is off; ``x_ref`` per
+   ``feedforward_tuning.reference``, see :mod:`lpvlane.control.feedforward`), clipped;
 6. speed command; stops: road end, ``lane_bound_m`` (stop reason ``lane_bound``), duration;
    no new camera frame for ``camera_timeout_s`` is an error.
 
 Log columns (:data:`LOG_COLUMNS`): ``theta1..theta5`` are the plant's TRUE scheduling vector
 (noise-free; data collection reads them); the controller's are ``cf_sched_nprad``,
 ``cr_sched_nprad`` (with ``vx_mps``); ``cf_est_nprad``, ``cr_est_nprad`` the estimator's output;
-``steer_ff_rad`` the feed-forward part ``delta_ss - K x_ss`` of the command and
+``steer_ff_rad`` the feed-forward part ``delta_ss - K x_ref`` of the command and
 ``kappa_ff_1pm`` the previewed camera curvature it used.
 """
 
@@ -250,7 +251,8 @@ def simulate(
     cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
     stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre, cam_st.noise_std_m)
     ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a,
-                               cam_st.noise_std_m) if st.feedforward else None)
+                               cam_st.noise_std_m, vehicle.steer_time_constant_s)
+          if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
     gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
     ff_saturations = 0
@@ -322,7 +324,8 @@ def simulate(
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
             if ff is not None:
                 kappa_ff = ff.preview_curvature(frame, vx, dt)
-                x_ss, d_ss = ff.reference(theta, kappa_ff)
+                kappa_now = ff.current_curvature(frame, vx, dt)
+                x_ss, d_ss = ff.reference(theta, kappa_ff, kappa_now, dt)
             steer = lateral.steer(x_ctrl - x_ss, theta)
             if ff is not None:
                 steer_fb = steer

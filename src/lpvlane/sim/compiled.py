@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from lpvlane.control.estimator import LaneStateEstimator
-from lpvlane.control.feedforward import pack_lpv
+from lpvlane.control.feedforward import model_steer_lag_s, pack_lpv
 from lpvlane.control.stiffness import StiffnessEstimator, nominal_axle_stiffness
 from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
 from lpvlane.control.speed import SpeedPD, plan_speed
@@ -174,6 +174,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_FF_PREVIEW] = st.feedforward_tuning.preview_s
     prm[LK.P_FF_MAXPREV] = st.feedforward_tuning.max_preview_m
     prm[LK.P_FF_TAU] = st.feedforward_tuning.filter_time_s(cam.noise_std_m)
+    prm[LK.P_FF_LEAK] = st.feedforward_tuning.reference_leak_s
+    prm[LK.P_FF_STEER_LAG] = model_steer_lag_s(vehicle.steer_time_constant_s)
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
      bx_bits) = _schedule_arrays(lateral)
@@ -192,6 +194,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     ip[LK.Q_SPEED_CONTROL] = int(st.speed_control)
     ip[LK.Q_ESTIMATED] = int(st.scheduling == "estimated")
     ip[LK.Q_FF] = int(st.feedforward)
+    ip[LK.Q_FF_REF] = st.feedforward_tuning.reference_mode
 
     ws = np.zeros(LK.N_WS)
     wi = np.zeros(LK.N_WI, np.int64)
