@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from lpvlane.control.feedforward import (MODEL_STATE_SIZE, REF_CURRENT, REF_STEADY,
+from lpvlane.control.feedforward import (REF_CURRENT, REF_INVERSE, REF_STEADY,
                                          CurvatureFeedforward, FeedforwardSettings,
-                                         curvature_at, feedforward_command,
-                                         feedforward_model_step, feedforward_reference,
-                                         pack_lpv)
+                                         curvature_and_rate, curvature_at,
+                                         feedforward_command, feedforward_reference, pack_lpv)
 from lpvlane.errors import ParameterError
 from lpvlane.road.camera import LaneMeasurement
 from lpvlane.vehicle import load_vehicle
@@ -75,27 +74,38 @@ def test_reference_modes():
     ref_p, ref_n, out = np.zeros(5), np.zeros(5), np.zeros(5)
     assert feedforward_reference(COEF, theta, kp, L, ref_p)
     assert feedforward_reference(COEF, theta, kn, L, ref_n)
-    assert feedforward_command(COEF, theta, kp, kn, L, REF_STEADY, out)
+    assert feedforward_command(COEF, theta, kp, kn, 0.0, L, 0.05, REF_STEADY, out)
     assert np.array_equal(out, ref_p)
     # "current": the state reference of the curvature under the car, previewed steering.
-    assert feedforward_command(COEF, theta, kp, kn, L, REF_CURRENT, out)
+    assert feedforward_command(COEF, theta, kp, kn, 0.0, L, 0.05, REF_CURRENT, out)
     assert np.allclose(out[:4], ref_n[:4], rtol=1e-12) and out[4] == pytest.approx(ref_p[4])
-    # "model": starts at x_ss(kappa_now); on a constant bend the reference model (steering
-    # lag 0.05 s, leak 0.5 s) settles at the equilibrium and stays there; a step of the
-    # curvature moves it continuously (no jump), bounded.
-    zr = np.zeros(MODEL_STATE_SIZE)
-    assert feedforward_model_step(COEF, theta, kp, kn, L, 0.01, 0.05, 0.5, zr, out)
-    assert np.allclose(out[:4], ref_n[:4]) and out[4] == pytest.approx(ref_p[4])
-    first = out[:4].copy()
-    assert feedforward_model_step(COEF, theta, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
-    assert np.max(np.abs(out[:4] - first)) < 0.2 * np.max(np.abs(ref_p[:4] - first))
-    for _ in range(1500):
-        assert feedforward_model_step(COEF, theta, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
-        assert np.max(np.abs(out[:4])) < 10 * np.max(np.abs(ref_p[:4]))
-    assert np.allclose(out, ref_p, rtol=1e-6, atol=1e-9)
-    bad = np.array([20.0, 0.0, 0.0, 6e4, 3e3])  # singular: reset and no feed-forward
-    assert not feedforward_model_step(COEF, bad, kp, kp, L, 0.01, 0.05, 0.5, zr, out)
-    assert np.all(zr == 0.0) and np.all(out == 0.0)
+    # "inverse": without a curvature rate it is the equilibrium; on a ramp kappa = a t the
+    # linear model (independent matrices, steering lag 0.05 s) driven by delta_ff follows the
+    # lane to second order and its state is x_ref (the camera's e_yL has the chord term).
+    assert feedforward_command(COEF, theta, kn, kn, 0.0, L, 0.05, REF_INVERSE, out)
+    assert np.allclose(out, ref_n, rtol=1e-9, atol=1e-15)
+    a, b, e = lateral_matrices(VEH, theta[0], theta[1], theta[3])
+    rate, tau, dt = 0.004, 0.05, 1e-3
+    x, d_act, worst = np.zeros(4), 0.0, 0.0
+    for k in range(2500):
+        kap = rate * k * dt
+        assert feedforward_command(COEF, theta, 0.0, kap, rate, L, tau, REF_INVERSE, out)
+        d_act += dt / tau * (out[4] - d_act)
+        x = x + dt * (a @ x + b[:, 0] * d_act + e @ np.array([theta[0] * kap, -L * kap]))
+        worst = max(worst, abs(x[0] - L * x[2]))
+    cam = x - np.array([0.5 * L**2 * (kap + rate * dt), 0.0, 0.0, 0.0])  # camera e_yL
+    assert worst < 0.01 and np.allclose(cam, out[:4], atol=2e-3)
+    ref_s = np.zeros(5)
+    assert feedforward_reference(COEF, theta, kap, L, ref_s)  # the static one lags far more
+    x, d_act = np.zeros(4), 0.0
+    for k in range(2500):
+        kap = rate * k * dt
+        assert feedforward_reference(COEF, theta, kap, L, ref_s)
+        d_act += dt / tau * (ref_s[4] - d_act)
+        x = x + dt * (a @ x + b[:, 0] * d_act + e @ np.array([theta[0] * kap, -L * kap]))
+    assert abs(x[0] - L * x[2]) > 10 * worst
+    k, dk = curvature_and_rate(0.0, 0.0, 0.0, 1e-5, 8.0, 20.0)
+    assert k == pytest.approx(6e-5 * 8.0, rel=1e-4) and dk == pytest.approx(20.0 * 6e-5, rel=1e-3)
 
 
 def test_bad_settings():
@@ -103,7 +113,7 @@ def test_bad_settings():
         FeedforwardSettings(preview_s=-1.0)
     with pytest.raises(ParameterError, match="reference"):
         FeedforwardSettings(reference="previewed")
-    with pytest.raises(ParameterError, match="reference_leak_s"):
-        FeedforwardSettings(reference_leak_s=0.0)
+    with pytest.raises(ParameterError, match="inverse_lead_s"):
+        FeedforwardSettings(inverse_lead_s=-0.1)
     with pytest.raises(ParameterError, match="latency_s"):
         CurvatureFeedforward(lane_keeping_lpv(VEH), L, latency_s=2.0)

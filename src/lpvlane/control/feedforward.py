@@ -37,24 +37,48 @@ Numba kernels (shared with the compiled loop, :mod:`lpvlane.sim.compiled`)
 
 Reference of the feedback (``FeedforwardSettings.reference``)
 ------------------------------------------------------------
-``"steady"`` (default): ``x_ref = x_ss(kappa_p)``, the equilibrium of the PREVIEWED curvature,
-so the whole command ``delta_ss(kappa_p) - K x_ss(kappa_p)`` is previewed. On a clothoid the
-state reference then runs ``preview`` ahead of any state the car can have and the feedback
-``K (x - x_ss(kappa_p))`` pushes against it by ``K x1 (kappa_p - kappa_now)``, a term that
-grows with the gains. ``"current"``: ``x_ref = x_ss(kappa_now)`` at the curvature under the
-car NOW (read ``V_x (latency + filter time)`` ahead of the capture point), only
-``delta_ss(kappa_p)`` is previewed. This is the 2-DOF structure with the reference model
-``x_ref' = A x_ref + B u_ref + B_phi varphi(kappa_now)``, ``u_ref = delta_ss(kappa_p) +
-K (x_ref - x_ss(kappa_now))`` stabilised by the loop's own gain (an open-loop reference model is
-a double integrator in ``e_y``, ``e_psi`` and drifts): the command
-``u_ref + K (x - x_ref)`` equals ``delta_ss(kappa_p) + K (x - x_ss(kappa_now))`` whatever
-``x_ref`` is, so no reference state needs integrating. ``"model"``: the 2-DOF reference with
-an open-loop model, ``x_ref' = A x_ref + B delta_ref + B_phi varphi(kappa_now)
-- (x_ref - x_ss(kappa_now)) / reference_leak_s``, ``delta_ref`` the feed-forward steering
-``delta_ss(kappa_p)`` through the vehicle's steering lag (:func:`feedforward_model_step`), so
-the feedback acts only on the mismatch between the car and what the feed-forward alone would
-make of it. All modes have the same steady state on a bend of constant curvature
-(``e_y = 0``).
+The loops steer ``delta = K (x_hat - x_ref) + delta_ff``.
+
+* ``"steady"`` (default): ``x_ref = x_ss(kappa_p)``, ``delta_ff = delta_ss(kappa_p)``: the
+  whole command is previewed, so on a clothoid the state reference runs ahead of any state the
+  car can have and the feedback adds ``-K x1 (kappa_p - kappa_now)``, a term that grows with
+  the gains.
+* ``"current"``: ``x_ref = x_ss(kappa_now)`` at the curvature under the car now (read
+  ``V_x (latency + filter time)`` ahead of the capture point); only ``delta_ss(kappa_p)`` is
+  previewed. This is also what a 2-DOF reference model ``x_ref' = A x_ref + B u_ref +
+  B_phi varphi(kappa_now)`` gives when it is stabilised by the loop's own gain,
+  ``u_ref = delta_ss(kappa_p) + K (x_ref - x_ss(kappa_now))``: ``u_ref + K (x - x_ref)`` does
+  not depend on ``x_ref``. (Driven open-loop by ``delta_ss(kappa_p)``, the model is a double
+  integrator in e_y / e_psi and the static steering leaves it 1-60 cm off the lane on every
+  transition; with a relaxation towards ``x_ss(kappa_now)`` (0.3-3 s) RMS e_y on the set
+  below was 2-40x that of ``"steady"`` for every controller, so that variant was dropped.)
+* ``"inverse"``: the first-order model inverse of :func:`feedforward_inverse` at the
+  curvature under the car and its rate (plus ``inverse_lead_s``): ``delta_ff = D0 kappa +
+  (D1 + tau D0) kappa'``, ``x_ref = X0 kappa + X1 kappa'`` -- the state the model has when it
+  follows the lane exactly, so the feedback acts only on the mismatch.
+
+All modes have the same steady state on a bend of constant curvature (``e_y = 0``).
+
+Measurement (FF2DOF, session 9; the default stays ``"steady"``). Own set, bmw_320i, 100 ms
+camera latency, 20 Hz, noise-free, suite designs of the standard suite (lti, lti-robust,
+lqr-scheduled, lpv-reduced-robust): S-bends R 110 / 130 / 150 m at 60 / 75 / 85 km/h and
+R 120 m roll-limited, a 3.5 m lane change at 70 km/h, an arc R 500 m at 70 km/h. RMS e_y
+[mm] of lpv-reduced-robust (lti) per scenario in that order:
+
+* steady:  5.7 (2.9), 3.1 (11.0), 4.4 (15.5), 4.7 (3.9), 2.4 (3.8), 0.45 (0.99)
+* current: 16.3 (12.2), 5.3 (6.6), 4.9 (14.2), 12.6 (9.8), 5.4 (4.8), 1.35 (0.53)
+* inverse: 14.8 (15.5), 7.3 (8.8), 4.8 (7.9), 12.3 (14.7), 5.6 (8.6), 1.44 (1.52);
+  ``inverse_lead_s`` 0.05 / 0.1 / 0.2 s is worse still.
+
+So the previewed state reference does not fight the feed-forward: removing that term makes
+the high-gain design 1.1-2.8x worse in all six scenarios (it compensates lags the linear
+model lacks: estimator, camera sample-and-hold). The inverse makes the controllers nearly
+alike (the feedback only corrects the mismatch), but at 1-3x the error of ``"steady"``. What
+does depend on the gains is the preview time: with ``preview_s = 0.05`` s (steady)
+lpv-reduced-robust improves in 4 of 6 (5.7 -> 4.7, 4.7 -> 2.8, 2.4 -> 1.1, 0.45 -> 0.32 mm;
+worse on R 130 / 150 m) while lti gets worse in 5 of 6 (its best is 0.15-0.3 s).
+``preview_s`` is a loop setting shared by every controller; a per-design preview would have
+to come from the design (not done).
 """
 
 from __future__ import annotations
@@ -72,10 +96,8 @@ from lpvlane.vehicle.lateral import AffineLPV
 LPV_N, LPV_L = 4, 5
 LPV_COEF_SIZE = 16 + 80 + 4 + 20 + 8 + 40
 #: Allowed values of ``FeedforwardSettings.reference`` (the kernel's ``mode`` is the index).
-REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "model")
-REF_STEADY, REF_CURRENT, REF_MODEL = 0, 1, 2
-#: Size of the reference model's state (``feedforward_model_step``'s ``zr``).
-MODEL_STATE_SIZE = LPV_N + 2
+REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "inverse")
+REF_STEADY, REF_CURRENT, REF_INVERSE = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -104,10 +126,10 @@ class FeedforwardSettings:
         off there.
     reference : state reference of the feedback, ``"steady"`` (default; ``x_ss`` of the
         previewed curvature), ``"current"`` (``x_ss`` of the curvature under the car) or
-        ``"model"`` (the state of the model driven by the feed-forward steering); see the
-        module docstring.
-    reference_leak_s : relaxation time of the ``"model"`` reference towards
-        ``x_ss(kappa_now)`` [s], [0.05, 60] (bounds its free e_y / e_psi integrators).
+        ``"inverse"`` (first-order model inverse at the curvature under the car); see the
+        module docstring, which has the measurement behind the default.
+    inverse_lead_s : ``"inverse"`` only: the curvature and its rate are read this much time
+        [s], [0, 1], ahead of the car (delays the model does not contain).
     """
 
     preview_s: float = 0.15
@@ -115,7 +137,7 @@ class FeedforwardSettings:
     curvature_filter_s: float | None = None
     curvature_filter_per_noise: float = 10.0
     reference: str = "steady"
-    reference_leak_s: float = 1.0
+    inverse_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
@@ -126,8 +148,13 @@ class FeedforwardSettings:
         check_range("curvature_filter_per_noise", self.curvature_filter_per_noise, 0.0, 100.0,
                     context="FeedforwardSettings")
         check_choice("reference", self.reference, REFERENCE_MODES, context="FeedforwardSettings")
-        check_range("reference_leak_s", self.reference_leak_s, 0.05, 60.0,
+        check_range("inverse_lead_s", self.inverse_lead_s, 0.0, 1.0,
                     context="FeedforwardSettings")
+
+    def current_lead_s(self) -> float:
+        """Time ahead of the car [s] where the modes other than ``"steady"`` read the
+        curvature under the car: :attr:`inverse_lead_s` for ``"inverse"``, else 0."""
+        return self.inverse_lead_s if self.reference == "inverse" else 0.0
 
     @property
     def reference_mode(self) -> int:
@@ -149,7 +176,7 @@ def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_
 
 
 def model_steer_lag_s(steer_time_constant_s: float) -> float:
-    """Steering lag of the ``"model"`` reference [s]: the vehicle's actuator time constant,
+    """Steering lag of the ``"inverse"`` reference [s]: the vehicle's actuator time constant,
     at least 1 ms."""
     return max(float(steer_time_constant_s), 1e-3)
 
@@ -157,8 +184,10 @@ def model_steer_lag_s(steer_time_constant_s: float) -> float:
 def current_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
                        filter_s: float) -> float:
     """Distance ahead of the capture point of the curvature under the car now [m] (the
-    frame's age plus the low-pass lag), for ``reference = "current"``."""
-    return min(speed_mps * (latency_s + filter_s), settings.max_preview_m)
+    frame's age plus the low-pass lag, plus ``inverse_lead_s`` for ``"inverse"``), for the
+    modes other than ``"steady"``."""
+    return min(speed_mps * (latency_s + filter_s + settings.current_lead_s()),
+               settings.max_preview_m)
 
 
 @numba.njit(cache=True)
@@ -251,97 +280,6 @@ def _model_at(coef: np.ndarray, theta: np.ndarray, ab: np.ndarray, e: np.ndarray
 
 
 @numba.njit(cache=True)
-def _model_rhs(ab, e, z, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, dz) -> None:
-    """Right-hand side of the reference model (state ``z`` = [x_ref (4), delta_ref])."""
-    n = LPV_N
-    for i in range(n):
-        v = ab[i, n] * z[n] + e[i, 0] * phi0 + e[i, 1] * phi1 - (z[i] - x_now[i]) / tau_leak_s
-        for j in range(n):
-            v += ab[i, j] * z[j]
-        dz[i] = v
-    dz[n] = (d_target - z[n]) / tau_act_s
-
-
-@numba.njit(cache=True)
-def feedforward_model_step(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
-                           kappa_now_1pm: float, lookahead_m: float, dt_s: float,
-                           tau_act_s: float, tau_leak_s: float, zr: np.ndarray,
-                           out: np.ndarray) -> bool:
-    """One control step of the ``"model"`` reference: ``out = [x_ref (4), delta_ss]``.
-
-    ``zr`` (6,) = ``[x_ref (4), delta_ref, started]`` is the reference model's state: the
-    lane-keeping model at ``theta`` driven by ``delta_ss(kappa_p)`` through the steering lag
-    ``tau_act_s`` and by the road ``varphi(kappa_now)``, relaxed towards ``x_ss(kappa_now)``
-    with time constant ``tau_leak_s`` (bounds the model's two free integrators, e_y and
-    e_psi), integrated over ``dt_s`` by RK4 (sub-steps of h |A| <= 1). The first call starts
-    it at ``x_ss(kappa_now)``; a singular model resets it (and returns False, zeros).
-    """
-    n = LPV_N
-    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
-    if not ok:
-        for i in range(n + 2):
-            zr[i] = 0.0
-        return False
-    x_now = np.empty(n)
-    for i in range(n):
-        x_now[i] = kappa_now_1pm * out[i]
-    d_target = kappa_p_1pm * out[n]
-    if zr[n + 1] == 0.0:
-        for i in range(n):
-            zr[i] = x_now[i]
-        zr[n] = kappa_now_1pm * out[n]
-        zr[n + 1] = 1.0
-    else:
-        ab = np.zeros((n, n + 1))
-        e = np.zeros((n, 2))
-        _model_at(coef, theta, ab, e)
-        phi0 = theta[0] * kappa_now_1pm
-        phi1 = -lookahead_m * kappa_now_1pm
-        rate = 1.0 / tau_leak_s + 1.0 / tau_act_s
-        for i in range(n):
-            row = 0.0
-            for j in range(n):
-                row += abs(ab[i, j])
-            rate = max(rate, row + 1.0 / tau_leak_s)
-        n_sub = max(1, int(math.ceil(dt_s * rate)))
-        h = dt_s / n_sub
-        z = np.empty(n + 1)
-        k1 = np.empty(n + 1)
-        k2 = np.empty(n + 1)
-        k3 = np.empty(n + 1)
-        k4 = np.empty(n + 1)
-        tmp = np.empty(n + 1)
-        for i in range(n + 1):
-            z[i] = zr[i]
-        for _ in range(n_sub):
-            _model_rhs(ab, e, z, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k1)
-            for i in range(n + 1):
-                tmp[i] = z[i] + 0.5 * h * k1[i]
-            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k2)
-            for i in range(n + 1):
-                tmp[i] = z[i] + 0.5 * h * k2[i]
-            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k3)
-            for i in range(n + 1):
-                tmp[i] = z[i] + h * k3[i]
-            _model_rhs(ab, e, tmp, phi0, phi1, x_now, d_target, tau_act_s, tau_leak_s, k4)
-            for i in range(n + 1):
-                z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        for i in range(n + 1):
-            zr[i] = z[i]
-    for i in range(n):
-        out[i] = zr[i]
-    out[n] = d_target
-    for i in range(n + 1):
-        if not math.isfinite(out[i]):
-            for j in range(n + 2):
-                zr[j] = 0.0
-            for j in range(n + 1):
-                out[j] = 0.0
-            return False
-    return True
-
-
-@numba.njit(cache=True)
 def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
                           lookahead_m: float, out: np.ndarray) -> bool:
     """Equilibrium ``[x_ss, delta_ss]`` with zero CG offset on curvature ``kappa_1pm``."""
@@ -372,14 +310,75 @@ def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
 
 
 @numba.njit(cache=True)
-def feedforward_command(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
-                        kappa_now_1pm: float, lookahead_m: float, mode: int,
+def curvature_and_rate(c0: float, c1: float, c2: float, c3: float, x_m: float,
+                       speed_mps: float) -> tuple[float, float]:
+    """Curvature [1/m] of the camera cubic at body x and its rate along the path
+    ``V_x dkappa/dx`` [1/(m s)] (central difference over +-1 m)."""
+    k = curvature_at(c0, c1, c2, c3, x_m)
+    dk = 0.5 * (curvature_at(c0, c1, c2, c3, x_m + 1.0)
+                - curvature_at(c0, c1, c2, c3, x_m - 1.0))
+    return k, speed_mps * dk
+
+
+@numba.njit(cache=True)
+def feedforward_inverse(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
+                        dkappa_1pmps: float, lookahead_m: float, steer_lag_s: float,
                         out: np.ndarray) -> bool:
-    """``out = [x_ref (4), delta_ss]`` of reference mode ``mode`` (``REF_*``): steering
-    ``delta_ss(kappa_p)`` and the feedback's state reference, ``x_ss(kappa_p)`` (steady) or
-    ``x_ss(kappa_now)`` (current; the equilibrium is linear in kappa, one solve)."""
+    """First-order model inverse: ``out = [x_ref (4), delta_ff]`` for the path curvature
+    ``kappa`` under the car and its rate ``kappa'``.
+
+    Exact path following (``e_y = 0``) of ``x' = A x + B delta + B_phi varphi(kappa)`` needs
+    ``delta(s) = D(s) kappa(s)``, ``x(s) = X(s) kappa(s)``; to first order in ``s``,
+    ``M [X0; D0] = [-B_phi varphi(1); -L^2/2]`` (the equilibrium) and
+    ``M [X1; D1] = [X0 + (L^2/2) e_1; 0]``, ``M = [[A, B], [C, 0]]``, ``C = [1, 0, -L, 0]``
+    (``x_ref``'s e_yL is the camera's, with the chord term ``-(L^2/2) kappa``). Then
+    ``x_ref = X0 kappa + X1 kappa'`` and, through the steering lag ``tau``,
+    ``delta_ff = D0 kappa + (D1 + tau D0) kappa'``.
+    """
+    n = LPV_N
+    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
+    if not ok:
+        return False
+    m = np.zeros((n + 1, n + 1))
+    e = np.zeros((n, 2))
+    _model_at(coef, theta, m, e)
+    m[n, 0] = 1.0
+    m[n, 2] = -lookahead_m
+    rhs = np.zeros(n + 1)
+    for i in range(n):
+        rhs[i] = out[i]
+    # The model's e_yL is the plain e_y + L e_psi; x_ref's (the camera's) has the chord term
+    # -(L^2/2) kappa, whose rate the model does not contain.
+    rhs[0] += 0.5 * lookahead_m * lookahead_m
+    if not _solve_inplace(m, rhs):
+        for i in range(n + 1):
+            out[i] = 0.0
+        return False
+    d0 = out[n]
+    for i in range(n):
+        out[i] = out[i] * kappa_1pm + rhs[i] * dkappa_1pmps
+    out[n] = d0 * kappa_1pm + (rhs[n] + steer_lag_s * d0) * dkappa_1pmps
+    for i in range(n + 1):
+        if not math.isfinite(out[i]):
+            for j in range(n + 1):
+                out[j] = 0.0
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def feedforward_command(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
+                        kappa_now_1pm: float, dkappa_now_1pmps: float, lookahead_m: float,
+                        steer_lag_s: float, mode: int, out: np.ndarray) -> bool:
+    """``out = [x_ref (4), delta_ff]`` of reference mode ``mode`` (``REF_*``): steering
+    ``delta_ss(kappa_p)`` and the feedback's state reference ``x_ss(kappa_p)`` (steady) or
+    ``x_ss(kappa_now)`` (current; the equilibrium is linear in kappa, one solve), or the
+    first-order inverse of :func:`feedforward_inverse` at ``kappa_now`` (inverse)."""
     if mode == REF_STEADY:
         return feedforward_reference(coef, theta, kappa_p_1pm, lookahead_m, out)
+    if mode == REF_INVERSE:
+        return feedforward_inverse(coef, theta, kappa_now_1pm, dkappa_now_1pmps, lookahead_m,
+                                   steer_lag_s, out)
     ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
     for i in range(LPV_N):
         out[i] *= kappa_now_1pm
@@ -398,7 +397,7 @@ class CurvatureFeedforward:
     latency_s : assumed camera latency [s] (the frame is that old).
     camera_noise_m : the camera's point noise std [m] (sets the curvature low-pass, see
         :meth:`FeedforwardSettings.filter_time_s`).
-    steer_lag_s : steering-actuator time constant of the ``"model"`` reference [s]
+    steer_lag_s : steering-actuator time constant of the ``"inverse"`` reference [s]
         (:func:`model_steer_lag_s`).
     """
 
@@ -414,8 +413,8 @@ class CurvatureFeedforward:
         self.singular = 0
         self._kappa = 0.0
         self._kappa_now = 0.0
+        self._dkappa_now = 0.0
         self.steer_lag_s = model_steer_lag_s(steer_lag_s)
-        self._zr = np.zeros(MODEL_STATE_SIZE)
         self._out = np.zeros(LPV_N + 1)
 
     def preview_curvature(self, frame, speed_mps: float, dt_s: float) -> float:
@@ -429,34 +428,33 @@ class CurvatureFeedforward:
         self._kappa = float(curvature_lowpass(self._kappa, k, float(dt_s), self.filter_s))
         return self._kappa
 
-    def current_curvature(self, frame, speed_mps: float, dt_s: float) -> float:
-        """Low-passed curvature [1/m] under the car now (``reference = "current"``; 0 for
-        ``"steady"``, which does not use it); call once per control step of ``dt_s``."""
+    def current_curvature(self, frame, speed_mps: float, dt_s: float) -> tuple[float, float]:
+        """Low-passed curvature [1/m] under the car now and its rate [1/(m s)] (modes other
+        than ``"steady"``; (0, 0) for ``"steady"``, which does not use them); call once per
+        control step of ``dt_s``."""
         if self.settings.reference_mode == REF_STEADY:
-            return 0.0
-        k = 0.0
+            return 0.0, 0.0
+        k, dk = 0.0, 0.0
         if frame is not None and frame.valid:
             x = current_distance_m(self.settings, speed_mps, self.latency_s, self.filter_s)
             c = frame.coefficients
-            k = float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x))
+            k, dk = curvature_and_rate(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x,
+                                       float(speed_mps))
         self._kappa_now = float(curvature_lowpass(self._kappa_now, k, float(dt_s),
                                                   self.filter_s))
-        return self._kappa_now
+        self._dkappa_now = float(curvature_lowpass(self._dkappa_now, dk, float(dt_s),
+                                                   self.filter_s))
+        return self._kappa_now, self._dkappa_now
 
     def reference(self, theta: np.ndarray, kappa_1pm: float, kappa_now_1pm: float = 0.0,
-                  dt_s: float = 0.01) -> tuple[np.ndarray, float]:
-        """(x_ref (4,), delta_ss [rad]) for the previewed curvature ``kappa_1pm`` (and, for
-        ``reference = "current"`` / ``"model"``, the curvature under the car
-        ``kappa_now_1pm``) at ``theta``; ``"model"`` advances its reference by ``dt_s``."""
+                  dkappa_now_1pmps: float = 0.0) -> tuple[np.ndarray, float]:
+        """(x_ref (4,), delta_ff [rad]) for the previewed curvature ``kappa_1pm`` (and, for
+        the modes other than ``"steady"``, the curvature under the car ``kappa_now_1pm``
+        and its rate ``dkappa_now_1pmps`` [1/(m s)]) at ``theta``."""
         th = np.asarray(theta, float)
-        if self.settings.reference_mode == REF_MODEL:
-            ok = feedforward_model_step(self.coef, th, float(kappa_1pm), float(kappa_now_1pm),
-                                        self.lookahead_m, float(dt_s), self.steer_lag_s,
-                                        self.settings.reference_leak_s, self._zr, self._out)
-        else:
-            ok = feedforward_command(self.coef, th, float(kappa_1pm), float(kappa_now_1pm),
-                                     self.lookahead_m, self.settings.reference_mode,
-                                     self._out)
+        ok = feedforward_command(self.coef, th, float(kappa_1pm), float(kappa_now_1pm),
+                                 float(dkappa_now_1pmps), self.lookahead_m, self.steer_lag_s,
+                                 self.settings.reference_mode, self._out)
         if not ok:
             self.singular += 1
         return self._out[:LPV_N].copy(), float(self._out[LPV_N])

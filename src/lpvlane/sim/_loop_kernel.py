@@ -21,9 +21,8 @@ import numba
 import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, lane_estimator_fuse
-from lpvlane.control.feedforward import (MODEL_STATE_SIZE, REF_MODEL, REF_STEADY, curvature_at,
-                                         curvature_lowpass, feedforward_command,
-                                         feedforward_model_step)
+from lpvlane.control.feedforward import (REF_STEADY, curvature_at, curvature_and_rate,
+                                         curvature_lowpass, feedforward_command)
 from lpvlane.control.lateral import gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
 from lpvlane.control.stiffness import stiffness_estimator_step
@@ -34,16 +33,15 @@ from lpvlane.road import _kernel as RK
 
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
  P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_DT_PLANT, P_WINDOW, P_LANE_BOUND,
- P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV, P_FF_TAU, P_FF_LEAK,
- P_FF_STEER_LAG) = range(22)
+ P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV, P_FF_TAU, P_FF_STEER_LAG,
+ P_FF_LEAD) = range(22)
 N_PRM = 22
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
  Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF, Q_FF_REF) = range(15)
 N_IP = 15
-W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T, W_KAPPA_FF, W_KAPPA_NOW = range(8)
-#: The feed-forward's "model" reference state (MODEL_STATE_SIZE floats) starts here.
-W_FF_MODEL = 8
-N_WS = W_FF_MODEL + MODEL_STATE_SIZE
+(W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T, W_KAPPA_FF, W_KAPPA_NOW,
+ W_DKAPPA_NOW) = range(9)
+N_WS = 9
 (I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
  I_NEED_FRAME, I_HAS_XI, I_FF_SINGULAR, I_FF_SAT) = range(14)
 N_WI = 14
@@ -235,6 +233,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         # --- curvature feed-forward: reference (x_ss, delta_ss) of the scheduled model -------
         kappa_ff = 0.0
         kappa_now = 0.0
+        dkappa_now = 0.0
         for i in range(5):
             ff_out[i] = 0.0
         if ip[Q_FF] != 0:
@@ -245,22 +244,20 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 kappa_ff = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                         held[RK.F_C0 + 3], xpv)
                 if ref_mode != REF_STEADY:
-                    xnow = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_TAU]), prm[P_FF_MAXPREV])
-                    kappa_now = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1],
-                                             held[RK.F_C0 + 2], held[RK.F_C0 + 3], xnow)
+                    xnow = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_TAU] + prm[P_FF_LEAD]),
+                               prm[P_FF_MAXPREV])
+                    kappa_now, dkappa_now = curvature_and_rate(
+                        held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2], held[RK.F_C0 + 3],
+                        xnow, vx)
             kappa_ff = curvature_lowpass(ws[W_KAPPA_FF], kappa_ff, dt, prm[P_FF_TAU])
             ws[W_KAPPA_FF] = kappa_ff
             if ref_mode != REF_STEADY:
                 kappa_now = curvature_lowpass(ws[W_KAPPA_NOW], kappa_now, dt, prm[P_FF_TAU])
                 ws[W_KAPPA_NOW] = kappa_now
-            if ref_mode == REF_MODEL:
-                ok = feedforward_model_step(ff_coef, theta, kappa_ff, kappa_now, lk, dt,
-                                            prm[P_FF_STEER_LAG], prm[P_FF_LEAK],
-                                            ws[W_FF_MODEL:W_FF_MODEL + MODEL_STATE_SIZE],
-                                            ff_out)
-            else:
-                ok = feedforward_command(ff_coef, theta, kappa_ff, kappa_now, lk, ref_mode,
-                                         ff_out)
+                dkappa_now = curvature_lowpass(ws[W_DKAPPA_NOW], dkappa_now, dt, prm[P_FF_TAU])
+                ws[W_DKAPPA_NOW] = dkappa_now
+            ok = feedforward_command(ff_coef, theta, kappa_ff, kappa_now, dkappa_now, lk,
+                                     prm[P_FF_STEER_LAG], ref_mode, ff_out)
             if not ok:
                 wi[I_FF_SINGULAR] += 1
         for i in range(4):

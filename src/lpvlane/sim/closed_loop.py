@@ -324,8 +324,8 @@ def simulate(
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
             if ff is not None:
                 kappa_ff = ff.preview_curvature(frame, vx, dt)
-                kappa_now = ff.current_curvature(frame, vx, dt)
-                x_ss, d_ss = ff.reference(theta, kappa_ff, kappa_now, dt)
+                kappa_now, dkappa_now = ff.current_curvature(frame, vx, dt)
+                x_ss, d_ss = ff.reference(theta, kappa_ff, kappa_now, dkappa_now)
             steer = lateral.steer(x_ctrl - x_ss, theta)
             if ff is not None:
                 steer_fb = steer
