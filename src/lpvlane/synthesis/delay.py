@@ -27,9 +27,10 @@ from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
+from scipy.linalg import eigvals
 
 from lpvlane.synthesis.affine import Layout, VarSpec, lmi_expressions
-from lpvlane.synthesis.sampled import SampledModels, sampled_models
+from lpvlane.synthesis.sampled import SampledModels, augment_blocks, sampled_models, zoh_blocks
 from lpvlane.synthesis.lmi import solve_first
 
 
@@ -95,13 +96,20 @@ def recheck_delay(A, B, E, K, d: int, X: np.ndarray, dt_s: float, tau_s: float) 
 def vertex_margin_steps(A, B, E, K, max_steps: int, dt_s: float, tau_s: float) -> list[int]:
     """Per-vertex delay margin in steps: largest d <= max_steps with every smaller d also
     stable (spectral radius of the frozen augmented closed loop < 1)."""
-    K = np.asarray(K, float).reshape(-1, 1, 4)
+    A = np.asarray(A, float).reshape(-1, 4, 4)
+    nv = A.shape[0]
+    K = np.broadcast_to(np.asarray(K, float).reshape(-1, 1, 4), (nv, 1, 4))
+    # The ZOH blocks do not depend on the delay: discretise once, add the delay line per d.
+    phi, gam, gphi = zoh_blocks(A, np.asarray(B, float).reshape(nv, 4, 1),
+                                np.asarray(E, float).reshape(nv, 4, -1), dt_s, tau_s)
     out = []
-    for p in range(A.shape[0]):
+    for p in range(nv):
         best = 0
         for d in range(1, max_steps + 1):
-            sm = _models(A[p:p + 1], B[p:p + 1], E[p:p + 1], d, dt_s, tau_s)
-            if np.max(np.abs(np.linalg.eigvals(sm.closed_loop(K[p:p + 1])[0]))) >= 1.0:
+            F, g, _ = augment_blocks(phi[p:p + 1], gam[p:p + 1], gphi[p:p + 1], d)
+            acl = F[0].copy()
+            acl[:, :4] += g @ K[p]
+            if np.max(np.abs(eigvals(acl, check_finite=False))) >= 1.0:
                 break
             best = d
         out.append(best)

@@ -479,15 +479,15 @@ def meets_compensated_target(A, B, E, K, s: SynthesisSettings) -> bool:
     """Every frozen vertex loop of the latency-compensated model
     (:mod:`lpvlane.synthesis.ffloop`) is stable for every true latency from
     ``s.compensated_latency_s`` up to ``s.compensated_target_s``."""
-    from lpvlane.synthesis.ffloop import compensated_delay_radius
+    from lpvlane.synthesis.ffloop import compensated_delay_margin_steps
 
     dt = 1.0 / s.control_rate_hz
     da = int(round(s.compensated_latency_s / dt))
     top = int(round(s.compensated_target_s / dt))
     tau = max(s.actuator_time_constant_s, 1e-4)
-    return all(np.all(compensated_delay_radius(A, B, E, K, assumed_steps=da, true_steps=d,
-                                               dt_s=dt, actuator_tau_s=tau) < 1.0)
-               for d in range(da, top + 1))
+    # stable for every latency da..top <=> the margin scan (capped at top) reaches top
+    return all(m >= top for m in compensated_delay_margin_steps(
+        A, B, E, K, assumed_steps=da, max_steps=top, dt_s=dt, actuator_tau_s=tau))
 
 
 def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_max,

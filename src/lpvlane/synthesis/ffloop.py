@@ -53,7 +53,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
+from scipy.linalg import eigvals, solve_discrete_lyapunov
 
 from lpvlane.synthesis.sampled import zoh_blocks
 
@@ -177,43 +177,54 @@ def h2_costs(models: FFLoopModels, K: np.ndarray) -> np.ndarray:
     return out
 
 
+def _compensated_from_blocks(phi: np.ndarray, gam: np.ndarray, k: np.ndarray, da: int,
+                             dt_: int) -> np.ndarray:
+    """One compensated closed-loop matrix from the ZOH blocks of one model (``phi (5, 5)``,
+    ``gam (5, 1)``) and its gain ``k (4,)``: ``u_k = K_r r_k + K_c (c_{k - d_t} + c_k -
+    c_{k - d_a})``, state ``[x, delta_a, c_{k-1} .. c_{k-D}]`` with ``D = max(d_a, d_t)``."""
+    D = max(da, dt_)
+    n = 5 + 3 * D
+    row = np.zeros(n)
+    row[3] = k[3]
+    kc = k[:3]
+    for lag, coef in ((dt_, 1.0), (0, 1.0), (da, -1.0)):
+        c0 = 0 if lag == 0 else 5 + 3 * (lag - 1)
+        row[c0:c0 + 3] += coef * kc
+    a = np.zeros((n, n))
+    a[:5, :5] = phi
+    a[:5, :] += np.outer(gam[:, 0], row)
+    if D >= 1:
+        a[5:8, 0:3] = np.eye(3)
+        for i in range(1, D):
+            a[5 + 3 * i:8 + 3 * i, 2 + 3 * i:5 + 3 * i] = np.eye(3)
+    return a
+
+
+def _spectral_radius(a: np.ndarray) -> float:
+    """Largest |eigenvalue| of a finite square matrix (LAPACK geev, no eigenvectors)."""
+    return float(np.max(np.abs(eigvals(a, check_finite=False))))
+
+
+def _blocks(A, B, E, dt_s: float, actuator_tau_s: float):
+    """Models reshaped to (N, 4, 4), (N, 4, 1), (N, 4, 2) and their ZOH blocks (Phi, Gamma),
+    computed once: they do not depend on the latency."""
+    A = np.asarray(A, float).reshape(-1, 4, 4)
+    nv = A.shape[0]
+    B = np.asarray(B, float).reshape(nv, 4, 1)
+    E = np.asarray(E, float).reshape(nv, 4, 2)
+    phi, gam, _ = zoh_blocks(A, B, E, dt_s, actuator_tau_s)
+    return nv, phi, gam
+
+
 def compensated_delay_matrices(A, B, E, K, *, assumed_steps: int, true_steps: int,
                                dt_s: float = 0.01, actuator_tau_s: float = 0.05) -> np.ndarray:
     """Closed-loop matrices (N, n, n) of the latency-compensated loop (module docstring):
     ``u_k = K_r r_k + K_c (c_{k - d_t} + c_k - c_{k - d_a})``, state
     ``[x, delta_a, c_{k-1} .. c_{k-D}]`` with ``D = max(d_a, d_t)``."""
-    A = np.asarray(A, float).reshape(-1, 4, 4)
-    nv = A.shape[0]
+    nv, phi, gam = _blocks(A, B, E, dt_s, actuator_tau_s)
     K = np.broadcast_to(np.asarray(K, float).reshape(-1, 4), (nv, 4))
-    da, dt_ = int(assumed_steps), int(true_steps)
-    D = max(da, dt_)
-    n = 5 + 3 * D
-    phi, gam, _ = zoh_blocks(A, np.asarray(B, float), np.asarray(E, float), dt_s, actuator_tau_s)
-    out = np.zeros((nv, n, n))
-    for p in range(nv):
-        row = np.zeros(n)
-        row[3] = K[p, 3]
-        kc = K[p, :3]
-
-        def add(lag: int, coef: float) -> None:
-            if lag == 0:
-                row[0:3] += coef * kc
-            else:
-                c0 = 5 + 3 * (lag - 1)
-                row[c0:c0 + 3] += coef * kc
-
-        add(dt_, 1.0)
-        add(0, 1.0)
-        add(da, -1.0)
-        a = np.zeros((n, n))
-        a[:5, :5] = phi[p]
-        a[:5, :] += np.outer(gam[p, :, 0], row)
-        if D >= 1:
-            a[5:8, 0:3] = np.eye(3)
-            for i in range(1, D):
-                a[5 + 3 * i:8 + 3 * i, 2 + 3 * i:5 + 3 * i] = np.eye(3)
-        out[p] = a
-    return out
+    return np.stack([_compensated_from_blocks(phi[p], gam[p], K[p], int(assumed_steps),
+                                              int(true_steps)) for p in range(nv)])
 
 
 def compensated_delay_radius(A, B, E, K, *, assumed_steps: int, true_steps: int,
@@ -222,7 +233,25 @@ def compensated_delay_radius(A, B, E, K, *, assumed_steps: int, true_steps: int,
     acl = compensated_delay_matrices(A, B, E, K, assumed_steps=assumed_steps,
                                      true_steps=true_steps, dt_s=dt_s,
                                      actuator_tau_s=actuator_tau_s)
-    return np.array([np.max(np.abs(np.linalg.eigvals(a))) for a in acl])
+    return np.array([_spectral_radius(a) for a in acl])
+
+
+def _stable_run(A, B, E, K, assumed_steps: int, steps, dt_s: float, actuator_tau_s: float,
+                none: int) -> list[int]:
+    """Per model: the last latency of ``steps`` (in order) before the first unstable one
+    (``none`` if the first is unstable). The ZOH blocks are computed once per model."""
+    nv, phi, gam = _blocks(A, B, E, dt_s, actuator_tau_s)
+    K = np.broadcast_to(np.asarray(K, float).reshape(-1, 4), (nv, 4))
+    out = []
+    for p in range(nv):
+        best = none
+        for d in steps:
+            if _spectral_radius(_compensated_from_blocks(phi[p], gam[p], K[p],
+                                                         int(assumed_steps), d)) >= 1.0:
+                break
+            best = d
+        out.append(best)
+    return out
 
 
 def compensated_delay_margin_steps(A, B, E, K, *, assumed_steps: int, max_steps: int,
@@ -231,22 +260,8 @@ def compensated_delay_margin_steps(A, B, E, K, *, assumed_steps: int, max_steps:
     """Per model: the largest true latency [steps] ``<= max_steps`` such that the compensated
     loop (assumed latency ``assumed_steps``) is stable for every true latency from
     ``assumed_steps`` up to it; ``assumed_steps - 1`` if not even the compensated nominal is."""
-    A = np.asarray(A, float).reshape(-1, 4, 4)
-    K = np.broadcast_to(np.asarray(K, float).reshape(-1, 4), (A.shape[0], 4))
-    B = np.asarray(B, float).reshape(A.shape[0], 4, 1)
-    E = np.asarray(E, float).reshape(A.shape[0], 4, 2)
-    out = []
-    for p in range(A.shape[0]):
-        best = assumed_steps - 1
-        for d in range(assumed_steps, max_steps + 1):
-            r = compensated_delay_radius(A[p:p + 1], B[p:p + 1], E[p:p + 1], K[p:p + 1],
-                                         assumed_steps=assumed_steps, true_steps=d, dt_s=dt_s,
-                                         actuator_tau_s=actuator_tau_s)[0]
-            if r >= 1.0:
-                break
-            best = d
-        out.append(best)
-    return out
+    return _stable_run(A, B, E, K, assumed_steps, range(assumed_steps, max_steps + 1), dt_s,
+                       actuator_tau_s, assumed_steps - 1)
 
 
 def compensated_low_steps(A, B, E, K, *, assumed_steps: int, dt_s: float = 0.01,
@@ -254,20 +269,5 @@ def compensated_low_steps(A, B, E, K, *, assumed_steps: int, dt_s: float = 0.01,
     """Per model: the smallest true latency [steps] ``>= 0`` such that the compensated loop is
     stable for every true latency from it up to ``assumed_steps`` (a true latency SHORTER than
     the assumed one over-compensates); ``assumed_steps + 1`` if not even the nominal is."""
-    A = np.asarray(A, float).reshape(-1, 4, 4)
-    nv = A.shape[0]
-    K = np.broadcast_to(np.asarray(K, float).reshape(-1, 4), (nv, 4))
-    B = np.asarray(B, float).reshape(nv, 4, 1)
-    E = np.asarray(E, float).reshape(nv, 4, 2)
-    out = []
-    for p in range(nv):
-        best = assumed_steps + 1
-        for d in range(assumed_steps, -1, -1):
-            r = compensated_delay_radius(A[p:p + 1], B[p:p + 1], E[p:p + 1], K[p:p + 1],
-                                         assumed_steps=assumed_steps, true_steps=d, dt_s=dt_s,
-                                         actuator_tau_s=actuator_tau_s)[0]
-            if r >= 1.0:
-                break
-            best = d
-        out.append(best)
-    return out
+    return _stable_run(A, B, E, K, assumed_steps, range(assumed_steps, -1, -1), dt_s,
+                       actuator_tau_s, assumed_steps + 1)

@@ -86,6 +86,25 @@ def zoh_blocks(A: np.ndarray, B: np.ndarray, E: np.ndarray, dt_s: float, tau_s: 
     return phi[:, :5, :5], phi[:, :5, 5:6], phi[:, :5, 6:]
 
 
+def augment_blocks(phi: np.ndarray, gam: np.ndarray, gphi: np.ndarray, delay_steps: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F (N, n, n)``, ``g (n, 1)``, ``F_phi (N, n, nw)`` of the delay-line model (module
+    docstring, ``n = 5 + delay_steps``) from the ZOH blocks of :func:`zoh_blocks`, which do not
+    depend on the delay (a scan over delays discretises once)."""
+    nv = phi.shape[0]
+    n = 5 + delay_steps
+    F = np.zeros((nv, n, n))
+    F[:, :5, :5] = phi
+    F[:, :5, n - 1:n] = gam            # u_{k-d} drives the actuator
+    for i in range(1, delay_steps):    # shift register u_{k-i} -> u_{k-i-1}
+        F[:, 5 + i, 5 + i - 1] = 1.0
+    g = np.zeros((n, 1))
+    g[5, 0] = 1.0
+    Fphi = np.zeros((nv, n, gphi.shape[2]))
+    Fphi[:, :5] = gphi
+    return F, g, Fphi
+
+
 def output_matrix(delay_steps: int, lookahead_m: float, tau_s: float,
                   scale: tuple[float, float, float, float]) -> np.ndarray:
     """Rows of ``z`` for the channels with a finite scale (``z_i = signal_i / scale_i``).
@@ -136,16 +155,7 @@ def sampled_models(A: np.ndarray, B: np.ndarray, E: np.ndarray, *, dt_s: float,
         raise ValueError(f"disturbance {disturbance!r}: 'phi' or 'yaw-rate-demand'")
     phi, gam, gphi = zoh_blocks(A, np.asarray(B, float), np.asarray(E, float), dt_s,
                                 actuator_tau_s)
-    n = 5 + delay_steps
-    F = np.zeros((nv, n, n))
-    F[:, :5, :5] = phi
-    F[:, :5, n - 1:n] = gam            # u_{k-d} drives the actuator
-    for i in range(1, delay_steps):    # shift register u_{k-i} -> u_{k-i-1}
-        F[:, 5 + i, 5 + i - 1] = 1.0
-    g = np.zeros((n, 1))
-    g[5, 0] = 1.0
-    Fphi = np.zeros((nv, n, gphi.shape[2]))
-    Fphi[:, :5] = gphi
+    F, g, Fphi = augment_blocks(phi, gam, gphi, delay_steps)
     C = output_matrix(delay_steps, lookahead_m, actuator_tau_s, output_scale)
     return SampledModels(F=F, g=g, F_phi=Fphi, C=C, dt_s=dt_s, delay_steps=delay_steps,
                          actuator_tau_s=actuator_tau_s)
