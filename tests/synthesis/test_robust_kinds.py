@@ -61,10 +61,48 @@ def test_lti_robust_one_gain_and_verify(setup):
     assert np.allclose(ctrl.gain(theta[0]), g[0])
 
 
-def test_lqr_scheduled_interpolates_in_speed(setup):
+def test_load_verifies_a_content_once_and_a_tampered_file_again(lqr, tmp_path, monkeypatch):
+    import json
+
+    from lpvlane.errors import CertificateError
+    from lpvlane.synthesis import export
+
+    data = lqr[1]
+    assert data["delay_margin"]["certified_steps"]
+    path = tmp_path / "c.json"
+    export.write_controller_json(data, path)
+    calls = []
+    real = export.verify_controller_json
+    monkeypatch.setattr(export, "verify_controller_json",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(export, "_VERIFIED", {})
+    load_controller(path)
+    load_controller(path)
+    load_controller(dict(data))                      # the same content as a dict
+    assert len(calls) == 1                           # verified once in this process
+    # tampered after the first load: its Lyapunov matrix flipped -> verified again, rejected
+    bad = json.loads(path.read_text())
+    bad["delay_margin"]["X"] = (-np.array(bad["delay_margin"]["X"])).tolist()
+    path.write_text(json.dumps(bad))
+    with pytest.raises(CertificateError):
+        load_controller(path)
+    with pytest.raises(CertificateError):            # failures are not memoised
+        load_controller(path)
+    assert len(calls) == 3
+    load_controller(path, verify=False)              # no verification asked
+    assert len(calls) == 3
+
+
+@pytest.fixture(scope="module")
+def lqr(setup):
     veh, lpv, theta, red = setup
     d = design("lqr-scheduled", red, lpv, FAST, theta)
-    data = controller_dict(d, veh, red)
+    return d, controller_dict(d, veh, red)
+
+
+def test_lqr_scheduled_interpolates_in_speed(setup, lqr):
+    veh, lpv, theta, red = setup
+    d, data = lqr
     assert verify_controller_json(data).certified
     ctrl = load_controller(data)
     vt = d.vertices_theta                       # LQR design points at the speed range ends

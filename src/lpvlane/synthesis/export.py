@@ -631,14 +631,33 @@ class OnlineController:
         return float((self.gain(theta) @ np.asarray(x, float).reshape(-1, 1))[0, 0])
 
 
+#: SHA-256 (:func:`lpvlane.atomic.sha256_obj`) of the controller contents this process has
+#: re-verified successfully in :func:`load_controller` (at most :data:`_VERIFIED_MAX`).
+_VERIFIED: dict[str, bool] = {}
+_VERIFIED_MAX = 256
+
+
 def load_controller(path_or_dict: str | Path | dict, verify: bool = True) -> OnlineController:
     """Rebuild the online controller; with ``verify`` a failed re-verification raises
-    :class:`~lpvlane.errors.CertificateError`."""
+    :class:`~lpvlane.errors.CertificateError`.
+
+    A content that re-verified once is not re-verified again in the same process: the
+    verdict is memoised by the SHA-256 of the parsed content (the very mapping the controller
+    is built from), so a file changed in any number after its first load is verified anew.
+    Failures are never memoised.
+    """
+    from lpvlane.atomic import sha256_obj
+
     data = read_controller_json(path_or_dict)
     if verify:
-        rep = verify_controller_json(data)
-        if not rep.certified:
-            raise CertificateError(f"controller fails re-verification: {rep.reasons}")
+        key = sha256_obj(data)
+        if key not in _VERIFIED:
+            rep = verify_controller_json(data)
+            if not rep.certified:
+                raise CertificateError(f"controller fails re-verification: {rep.reasons}")
+            if len(_VERIFIED) >= _VERIFIED_MAX:
+                _VERIFIED.clear()
+            _VERIFIED[key] = True
     return OnlineController(data)
 
 
