@@ -113,7 +113,7 @@ def test_bad_settings():
         FeedforwardSettings(preview_s=-1.0)
     with pytest.raises(ParameterError, match="reference"):
         FeedforwardSettings(reference="previewed")
-    with pytest.raises(ParameterError, match="inverse_lead_s"):
-        FeedforwardSettings(inverse_lead_s=-0.1)
+    with pytest.raises(ParameterError, match="reference_lead_s"):
+        FeedforwardSettings(reference_lead_s=-0.1)
     with pytest.raises(ParameterError, match="latency_s"):
         CurvatureFeedforward(lane_keeping_lpv(VEH), L, latency_s=2.0)

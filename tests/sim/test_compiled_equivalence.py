@@ -90,7 +90,7 @@ def test_short_road_noise_latency_and_scheduling(kind, reference):
         camera=CameraSettings(noise_std_m=0.02, latency_s=0.07, rate_hz=25.0),
         imu=ImuSettings(yaw_rate_noise_std_radps=0.003, yaw_rate_bias_radps=0.001, seed=4),
         stiffness_noise_rel=0.05, seed=3, initial_offset_m=0.3,
-        feedforward_tuning=FeedforwardSettings(reference=reference, inverse_lead_s=0.05))
+        feedforward_tuning=FeedforwardSettings(reference=reference, reference_lead_s=0.05))
     ctrl = _lpv_controller(kind)
     a = _python(VEH, TYRE, _short_road(), ctrl, st, log_every=3)
     sa = dataclasses.replace(ctrl.stats)

@@ -53,7 +53,7 @@ The loops steer ``delta = K (x_hat - x_ref) + delta_ff``.
   transition; with a relaxation towards ``x_ss(kappa_now)`` (0.3-3 s) RMS e_y on the set
   below was 2-40x that of ``"steady"`` for every controller, so that variant was dropped.)
 * ``"inverse"``: the first-order model inverse of :func:`feedforward_inverse` at the
-  curvature under the car and its rate (plus ``inverse_lead_s``): ``delta_ff = D0 kappa +
+  curvature under the car and its rate (plus ``reference_lead_s``): ``delta_ff = D0 kappa +
   (D1 + tau D0) kappa'``, ``x_ref = X0 kappa + X1 kappa'`` -- the state the model has when it
   follows the lane exactly, so the feedback acts only on the mismatch.
 
@@ -67,8 +67,10 @@ R 120 m roll-limited, a 3.5 m lane change at 70 km/h, an arc R 500 m at 70 km/h.
 
 * steady:  5.7 (2.9), 3.1 (11.0), 4.4 (15.5), 4.7 (3.9), 2.4 (3.8), 0.45 (0.99)
 * current: 16.3 (12.2), 5.3 (6.6), 4.9 (14.2), 12.6 (9.8), 5.4 (4.8), 1.35 (0.53)
+* current, ``reference_lead_s = 0.3`` s (state reference MORE previewed than the steering):
+  6.1 (12.7), 4.1 (16.3), 4.5 (16.9), 3.9 (10.4), 1.5 (7.1), 0.65 (2.1);
 * inverse: 14.8 (15.5), 7.3 (8.8), 4.8 (7.9), 12.3 (14.7), 5.6 (8.6), 1.44 (1.52);
-  ``inverse_lead_s`` 0.05 / 0.1 / 0.2 s is worse still.
+  ``reference_lead_s`` 0.05 / 0.1 / 0.2 s is worse still.
 
 So the previewed state reference does not fight the feed-forward: removing that term makes
 the high-gain design 1.1-2.8x worse in all six scenarios (it compensates lags the linear
@@ -128,8 +130,9 @@ class FeedforwardSettings:
         previewed curvature), ``"current"`` (``x_ss`` of the curvature under the car) or
         ``"inverse"`` (first-order model inverse at the curvature under the car); see the
         module docstring, which has the measurement behind the default.
-    inverse_lead_s : ``"inverse"`` only: the curvature and its rate are read this much time
-        [s], [0, 1], ahead of the car (delays the model does not contain).
+    reference_lead_s : ``"current"`` / ``"inverse"``: the curvature under the car (and its
+        rate) is read this much time [s], [0, 1], ahead of the car (delays the model does not
+        contain). Default 0.
     """
 
     preview_s: float = 0.15
@@ -137,7 +140,7 @@ class FeedforwardSettings:
     curvature_filter_s: float | None = None
     curvature_filter_per_noise: float = 10.0
     reference: str = "steady"
-    inverse_lead_s: float = 0.0
+    reference_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
@@ -148,13 +151,13 @@ class FeedforwardSettings:
         check_range("curvature_filter_per_noise", self.curvature_filter_per_noise, 0.0, 100.0,
                     context="FeedforwardSettings")
         check_choice("reference", self.reference, REFERENCE_MODES, context="FeedforwardSettings")
-        check_range("inverse_lead_s", self.inverse_lead_s, 0.0, 1.0,
+        check_range("reference_lead_s", self.reference_lead_s, 0.0, 1.0,
                     context="FeedforwardSettings")
 
-    def current_lead_s(self) -> float:
+    def reference_lead(self) -> float:
         """Time ahead of the car [s] where the modes other than ``"steady"`` read the
-        curvature under the car: :attr:`inverse_lead_s` for ``"inverse"``, else 0."""
-        return self.inverse_lead_s if self.reference == "inverse" else 0.0
+        curvature under the car (:attr:`reference_lead_s`; 0 for ``"steady"``)."""
+        return 0.0 if self.reference == "steady" else self.reference_lead_s
 
     @property
     def reference_mode(self) -> int:
@@ -184,9 +187,9 @@ def model_steer_lag_s(steer_time_constant_s: float) -> float:
 def current_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
                        filter_s: float) -> float:
     """Distance ahead of the capture point of the curvature under the car now [m] (the
-    frame's age plus the low-pass lag, plus ``inverse_lead_s`` for ``"inverse"``), for the
+    frame's age plus the low-pass lag, plus ``reference_lead_s``), for the
     modes other than ``"steady"``."""
-    return min(speed_mps * (latency_s + filter_s + settings.current_lead_s()),
+    return min(speed_mps * (latency_s + filter_s + settings.reference_lead()),
                settings.max_preview_m)
 
 

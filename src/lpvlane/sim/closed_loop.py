@@ -74,7 +74,8 @@ class ClosedLoopSettings:
         (``scheduling = "true"`` only).
     feedforward : curvature feed-forward from the camera (default on; the paper's reproduction
         turns it off).
-    feedforward_tuning : preview of the feed-forward curvature.
+    feedforward_tuning : preview of the feed-forward curvature and the reference of the
+        feedback (``steady`` / ``current`` / ``inverse``, :mod:`lpvlane.control.feedforward`).
     latency_compensation : propagate delayed camera frames to the current time (default on; it
         acts only when the assumed latency is > 0).
     assumed_latency_s : latency the estimator assumes [s], [0, 1], or None for the camera's

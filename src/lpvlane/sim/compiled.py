@@ -174,7 +174,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_FF_PREVIEW] = st.feedforward_tuning.preview_s
     prm[LK.P_FF_MAXPREV] = st.feedforward_tuning.max_preview_m
     prm[LK.P_FF_TAU] = st.feedforward_tuning.filter_time_s(cam.noise_std_m)
-    prm[LK.P_FF_LEAD] = st.feedforward_tuning.current_lead_s()
+    prm[LK.P_FF_LEAD] = st.feedforward_tuning.reference_lead()
     prm[LK.P_FF_STEER_LAG] = model_steer_lag_s(vehicle.steer_time_constant_s)
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
