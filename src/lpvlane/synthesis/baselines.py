@@ -84,7 +84,11 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
 
     def solve(a):
         al.value = a
-        if solve_first(prob) not in ("optimal", "inaccurate"):
+        # Clarabel stops without a status near and above the largest alpha; SCS's default
+        # 100000 iterations then spend seconds proving infeasibility. Its answer is only a
+        # candidate for the numpy certificate either way, so it gets 5000 (as synthesis.delay).
+        if solve_first(prob, options={"SCS": {"max_iters": 5000}}) not in ("optimal",
+                                                                          "inaccurate"):
             return None
         ps = np.asarray(P.value, float)
         po = ps * (1.0 / d)[:, None] * (1.0 / d)[None, :]

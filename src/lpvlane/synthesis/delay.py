@@ -10,8 +10,9 @@ whole polytope, for any time variation of the scheduling parameters, with one LM
     X - A_p X A_p' > 0,   X >= I                              (X = P^-1, V = z' P z),
 
 solved in the delta-operator form ``A_p = I + T D_p``,
-``[[-(D_p X + X D_p'), sqrt(T) D_p X], [sqrt(T) X D_p', X]] >= eps |X| I`` (equivalent by a
-Schur complement, and well conditioned at 100 Hz where ``A_p`` is close to I).
+``-(D_p X + X D_p') - T D_p X D_p' >= eps |X| I`` (the same condition, well conditioned at
+100 Hz where ``A_p`` is close to I; the Schur-complement form of twice the size was four times
+the cone and returned X that failed the re-check at delays this form certifies).
 
 The certified delay margin is ``d_max * T``: the largest integer ``d`` (bisection) for which the
 LMIs are feasible *and* the numpy re-check with the returned ``X`` passes. The per-vertex
@@ -29,7 +30,6 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import eigvals
 
-from lpvlane.synthesis.affine import Layout, VarSpec, lmi_expressions
 from lpvlane.synthesis.sampled import SampledModels, augment_blocks, sampled_models, zoh_blocks
 from lpvlane.synthesis.lmi import solve_first
 
@@ -118,42 +118,35 @@ def vertex_margin_steps(A, B, E, K, max_steps: int, dt_s: float, tau_s: float) -
 
 def _lmi_feasible(A, B, E, K, d: int, dt_s: float, tau_s: float, state_scale, solvers,
                   eps: float) -> np.ndarray | None:
-    """Solve the analysis LMIs at delay d; returns X (original coordinates) or None."""
+    """Solve the analysis LMIs at delay d; returns X (original coordinates) or None.
+
+    Delta-operator form (well conditioned at fast sampling, where ``A_p = I + T D_p`` is close
+    to I), one ``n x n`` LMI per vertex, linear in X because the gains are fixed:
+
+        X - A X A' > 0  <=>  -(D X + X D') - T D X D' > 0
+
+    (the Schur complement of the ``2n x 2n`` form ``[[-(D X + X D'), sqrt(T) D X],
+    [sqrt(T) X D', X]] > 0`` with ``X > 0``: the same condition on X, and a quarter of the
+    cone size, which is what the interior-point iterations pay for). ``X >= I``, ``X <= t I``
+    with t minimised; the numpy re-check (:func:`recheck_delay`) decides.
+    """
     sm = _models(A, B, E, d, dt_s, tau_s)
     acl = sm.closed_loop(np.asarray(K, float).reshape(-1, 1, 4))
     n = sm.n
     ds = _scale(n, state_scale)
     acl_s = acl * ds[None, None, :] / ds[None, :, None]
-    lay = Layout([VarSpec("X", "sym", n), VarSpec("t", "scalar", 1)])
-    eye2 = np.eye(2 * n)
-
-    # Delta-operator form (well conditioned at fast sampling, where A_p = I + T D_p is close
-    # to I): X - A X A' > 0  <=>  [[-(D X + X D'), sqrt(T) D X], [sqrt(T) X D', X]] > 0.
     dmat = (acl_s - np.eye(n)[None]) / dt_s
-    rt = np.sqrt(dt_s)
-
-    def fun(v, par):
-        x = v["X"]
-        tt = v["t"][:, None, None]
-        mats = []
-        for dp in dmat:
-            dx = dp[None] @ x
-            m = np.block([[-(dx + np.swapaxes(dx, 1, 2)), rt * dx],
-                          [rt * np.swapaxes(dx, 1, 2), x]])
-            mats.append(m - eps * tt * eye2)
-        mats.append(np.block([[x, np.zeros((x.shape[0], n, n))],
-                              [np.zeros((x.shape[0], n, n)), tt * np.eye(n) - x]]))
-        return np.stack(mats, axis=1)
-
-    zv = cp.Variable(lay.size)
-    exprs = lmi_expressions(fun, lay, zv, [])
-    tvar = zv[lay.offsets["t"]]
-    xexpr = lmi_expressions(lambda v, p: v["X"][:, None], lay, zv, [])[0]
-    cons = [e >> 0 for e in exprs] + [xexpr >> np.eye(n), tvar <= 1e6]
-    prob = cp.Problem(cp.Minimize(tvar), cons)
+    x = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    eye = np.eye(n)
+    cons = [x >> eye, t * eye - x >> 0, t <= 1e6]
+    for dp in dmat:
+        m = -(dp @ x + x @ dp.T) - dt_s * (dp @ x @ dp.T)
+        cons.append(0.5 * (m + m.T) - eps * t * eye >> 0)
+    prob = cp.Problem(cp.Minimize(t), cons)
     if solve_first(prob, solvers, {"SCS": {"max_iters": 5000}}) not in ("optimal", "inaccurate"):
         return None
-    xs = lay.unpack(np.asarray(zv.value, float)[None])["X"][0]
+    xs = np.asarray(x.value, float)
     xo = xs * ds[:, None] * ds[None, :]
     return xo if recheck_delay(A, B, E, K, d, xo, dt_s, tau_s) < 0 else None
 
@@ -175,6 +168,17 @@ def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05
     solves = 0
     best, best_x = 0, None
     lo = 0
+    if hi >= 1:
+        # The per-vertex margin bounds the polytopic one and is often attained: try it first
+        # (one solve when it holds; one extra solve in a bisection over [0, hi - 1] if not).
+        x = _lmi_feasible(A, B, E, K, hi, dt_s, actuator_tau_s, state_scale, solvers, eps)
+        solves += 1
+        if progress is not None:
+            progress(f"delay margin: d = {hi} steps {'certified' if x is not None else 'not'}")
+        if x is not None:
+            lo, best, best_x = hi, hi, x
+        else:
+            hi -= 1
     # invariant: lo certified (0 = nothing), hi + 1 not certified-able (vertex bound)
     while lo < hi:
         mid = (lo + hi + 1) // 2
