@@ -176,6 +176,22 @@ def test_lti_alpha_max_and_invariant(lpv, reduction, theta):
     np.testing.assert_allclose(x[0], inv.e_yL_max_m, rtol=1e-9)
 
 
+def test_gamma_max_warm_bracket_same_bound_fewer_solves(lpv, reduction, theta):
+    from lpvlane.synthesis.design import gamma_max, scale_models, vertex_models
+    from lpvlane.synthesis.lmi import build_problem
+
+    s = SynthesisSettings()
+    d = design("lti", reduction, lpv, s, theta, **FAST)
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    probs = [build_problem(*scale_models(A, B, E, s.state_scale), s, objective="feasibility")
+             for _ in range(2)]
+    cold = gamma_max(A, B, E, s, prob=probs[0])
+    warm = gamma_max(A, B, E, s, prob=probs[1], known_feasible=d.gamma)
+    assert d.gamma <= warm and cold > 0
+    assert abs(warm - cold) <= 2 * s.bisection_rel_tol * max(warm, cold)
+    assert probs[1].n_solves < probs[0].n_solves
+
+
 @pytest.mark.parametrize("objective", ["hinf", "feasibility"])
 def test_other_objectives_certify(lpv, reduction, theta, objective):
     d = design("lti", reduction, lpv, SynthesisSettings(objective=objective), theta, **FAST)

@@ -32,6 +32,7 @@ from lpvlane.procs import worker_pool
 from lpvlane.road.presets import get_road
 from lpvlane.sim.closed_loop import simulate
 from lpvlane.sim.metrics import run_metrics
+from lpvlane.synthesis.threads import single_blas_thread
 from lpvlane.vehicle.params import load_vehicle
 from lpvlane.vehicle.tyre import load_tyre
 
@@ -100,6 +101,12 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
     Nothing is written here (the job may run in a worker process): the controller.json
     content comes back as ``"controller"`` and :func:`_write_design` writes it in the parent.
     """
+    with single_blas_thread():  # also in the worker processes (synthesis.threads)
+        return _design_job_in(name, red_json, theta_npz, settings, vehicle, out)
+
+
+def _design_job_in(name: str, red_json: Path, theta_npz: Path, settings, vehicle: str,
+                   out: Path) -> dict:
     from lpvlane.experiments.design import design_record, design_vehicle, run_design
     from lpvlane.lpv.io import DESIGN_REQUIRED, read_reduction_dict
 
@@ -123,7 +130,8 @@ def _design_job(name: str, red_json: Path, theta_npz: Path, settings, vehicle: s
         from lpvlane.vehicle.lateral import lane_keeping_lpv
 
         a, b, e = vertex_models(lane_keeping_lpv(veh), d.vertices_theta)
-        summary["gamma_max"] = gamma_max(a, b, e, settings)
+        # the design's own certified gamma (same alpha) brackets the search from below
+        summary["gamma_max"] = gamma_max(a, b, e, settings, known_feasible=summary["gamma"])
     return {"ok": True, "summary": summary, "controller": design_record(d, veh, red, plant),
             "invariant": (d.extra["bounded_invariant"].as_dict()
                           if d.extra.get("bounded_invariant") is not None
@@ -237,8 +245,9 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
     except ParameterError as exc:
         raise ParameterError("road", settings.road, exc.allowed, "reproduce settings") from None
     with OutputFolder(out_final, "reproduce", inputs=reproduce_inputs(settings)) as folder:
-        results = _reproduce_into(settings, folder.staging, progress or Progress(False),
-                                  early)
+        with single_blas_thread():  # small matrices: BLAS threads only wait (synthesis.threads)
+            results = _reproduce_into(settings, folder.staging, progress or Progress(False),
+                                      early)
         if finish is not None:
             with (progress or Progress(False)).stage("report"):
                 finish(folder.staging)

@@ -170,30 +170,39 @@ def alpha_max(A, B, E, s: SynthesisSettings, gamma: float | None = None,
     def test(a: float) -> bool:
         return _feasible(prob, A, B, a, g, s)
 
-    lo, hi = 0.0, s.alpha_search_max
+    return _search_max(test, s.alpha_search_max, s.bisection_rel_tol, known_feasible)
+
+
+def _search_max(test: Callable[[float], bool], hi: float, rel_tol: float,
+                known_feasible: float | None) -> float:
+    """Largest x in [0, hi] with test(x) True (monotone), 0.0 if not even test(0).
+
+    With ``known_feasible > 0`` (a value already certified) a doubling bracket starts there
+    and the bisection runs inside it, at the same relative tolerance; without, [0, hi]."""
     if known_feasible is not None and known_feasible > 0:
         lo = min(known_feasible, hi)
         while lo < hi:
             cand = min(2.0 * lo, hi)
             if not test(cand):
-                return _bisect(test, lo, cand, s.bisection_rel_tol, check_hi=False)
+                return _bisect(test, lo, cand, rel_tol, check_hi=False)
             lo = cand
         return hi
     if not test(0.0):
         return 0.0
-    return _bisect(test, lo, hi, s.bisection_rel_tol)
+    return _bisect(test, 0.0, hi, rel_tol)
 
 
 def gamma_max(A, B, E, s: SynthesisSettings, alpha: float | None = None,
-              prob: LmiProblem | None = None) -> float:
-    """Largest certified perturbation bound at ``alpha`` (0.0 if not even gamma = 0)."""
+              prob: LmiProblem | None = None, known_feasible: float | None = None) -> float:
+    """Largest certified perturbation bound at ``alpha`` (0.0 if not even gamma = 0).
+
+    ``known_feasible`` (e.g. the design's own certified gamma at this alpha) starts a
+    doubling bracket from there, as in :func:`alpha_max` (about half the solves)."""
     a = s.alpha if alpha is None else alpha
     As, Bs, Es = scale_models(A, B, E, s.state_scale)
     prob = prob or build_problem(As, Bs, Es, s, objective="feasibility")
-    if not _feasible(prob, A, B, a, 0.0, s):
-        return 0.0
-    return _bisect(lambda g: _feasible(prob, A, B, a, g, s), 0.0, s.gamma_search_max,
-                   s.bisection_rel_tol)
+    return _search_max(lambda g: _feasible(prob, A, B, a, g, s), s.gamma_search_max,
+                       s.bisection_rel_tol, known_feasible)
 
 
 def diagnose(A, B, E, s: SynthesisSettings, gamma: float, kind: str = "") -> dict:

@@ -548,7 +548,15 @@ def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None
     ``margin`` may only make the LMI check stricter than the library's; ``model_rtol`` is
     accepted for compatibility and ignored.
     """
+    from lpvlane.synthesis.threads import single_blas_thread
+
     data = read_controller_json(path_or_dict)
+    with single_blas_thread():
+        return _verify(data, margin)
+
+
+def _verify(data: dict, margin: float | None) -> CertificateReport:
+    """The re-checks of :func:`verify_controller_json` on a structurally checked mapping."""
     ctx = VerifyContext(data)
     rep = CertificateReport(np.inf, (0, 0), -np.inf, [], float(data["gamma"]),
                             float(data["alpha"]), float(data["tau"]), False)
