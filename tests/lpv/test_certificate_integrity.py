@@ -168,3 +168,36 @@ def test_m_auto_table_row(setup):
     assert row["coverage_collected"] == 1.0 and row["alpha_max"] >= 0.5
     assert row["certified_gain_rad"] <= 0.5 * (1 + 1e-6)
     assert "chosen m = 3" in m_table_text(sel)
+
+
+
+def test_fixed_gain_reanalysis_certifies_the_product_set_when_the_own_P_fails(setup):
+    """A design whose own P does not hold on the product set (here: replaced by a P that
+    fails there) gets a new P for the SAME gains from a fixed-gain analysis over the product
+    set; coverage is then 1, the gains are untouched and the file re-verifies in numpy."""
+    from lpvlane.synthesis.residual import (CERTIFY_MARGINS, _reanalyse_on_product,
+                                            attach_certificates, certify_product)
+
+    d = copy.deepcopy(setup["d"])
+    lpv, theta, red = setup["lpv"], setup["theta"], setup["red"]
+    ps = setup["d"].extra["product_set"]
+    Ap, Bp, _ = lpv.evaluate(ps.vertices_theta)
+    d.P = np.diag([1.0, 1.0, 1.0, 1.0]) * float(np.trace(d.P)) / 4.0
+    own = certify_product(ps, Ap, Bp, d.gains, d.P, d.tau, d.alpha, d.gamma,
+                          state_scale=d.settings.state_scale,
+                          margin=d.settings.certificate_margin)
+    assert not own.certified  # precondition: the own-P check fails on every box
+    for key in ("product_set", "residual_report", "coverage_collected", "witnesses"):
+        d.extra.pop(key, None)
+    gains = d.gains.copy()
+    _reanalyse_on_product(d, red, lpv, theta, CERTIFY_MARGINS)
+    assert d.extra.get("residual_P_source") == "fixed-gain analysis over the product set"
+    np.testing.assert_array_equal(d.gains, gains)
+    assert d.extra["residual_report"].certified and d.certificate.certified
+    # the coverage step of attach_certificates with the new P: every collected sample
+    d.certified = True
+    attach_certificates(d, red, lpv, theta)
+    assert d.certified and d.extra["coverage_collected"] == 1.0
+    data = json.loads(json.dumps(controller_dict(d, setup["veh"], red, theta_data=theta)))
+    rep = verify_controller_json(data)
+    assert rep.certified, rep.reasons

@@ -92,7 +92,8 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
             return None
         ps = np.asarray(P.value, float)
         po = ps * (1.0 / d)[:, None] * (1.0 / d)[None, :]
-        rep = certify(A, B, K, po, float(tau.value), a, gamma, state_scale=d, margin=margin)
+        rep = certify(A, B, K, po, float(tau.value), a, gamma, state_scale=d, margin=margin,
+                      gain_index=gain_index, pairs=pairs)
         return (po, float(tau.value), rep) if rep.certified else None
 
     best = solve(0.0)

@@ -634,6 +634,9 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
                 state_scale=s.state_scale, margin=s.certificate_margin, min_eig_p=s.min_eig_p)
             if design.extra["residual_report"].certified or ps.residual.dim == 0:
                 break
+        if ps is not None and not design.extra["residual_report"].certified:
+            _reanalyse_on_product(design, reduction, lpv, theta, margins)
+            ps = design.extra.get("product_set") or ps
     rep = design.extra.get("residual_report")
     if ps is not None and rep is not None and rep.certified and design.certified:
         design.extra["product_set"] = ps
@@ -652,6 +655,56 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
             cov = float("nan")
         design.extra["coverage_collected"] = cov if design.certified else 0.0
     return design.extra
+
+
+def _reanalyse_on_product(design, reduction: dict, lpv, theta: np.ndarray,
+                          margins: tuple[float, ...]) -> None:
+    """The design's own P (from its synthesis over the eta vertices only) failed on every
+    residual box: look for another P for the SAME gains over the product set (fixed-gain
+    analysis LMI, :func:`lpvlane.synthesis.baselines.analysis_certificate`, at the design's
+    alpha and gamma, with its gain bound), largest margin first. Why: a common P of the
+    product set also certifies the eta vertices (their models are in its hull), so replacing
+    the design's P keeps every stated certificate, re-checked here in numpy and again from
+    controller.json; the gains do not change. Leaves the design untouched when none is found.
+    """
+    from lpvlane.errors import InfeasibleError
+    from lpvlane.synthesis.baselines import analysis_certificate
+    from lpvlane.synthesis.certificate import certify, check_constraints
+
+    s = design.settings
+    for mr in margins:
+        ps = design_product_set(design, reduction, theta, mr)
+        if ps is None:
+            return
+        A, B, _ = lpv.evaluate(ps.vertices_theta)
+        try:
+            alpha, P, tau, _ = analysis_certificate(
+                A, B, design.gains, state_scale=s.state_scale, gamma=design.gamma,
+                alpha_hi=design.alpha, margin=s.certificate_margin, pairs=ps.pairs,
+                gain_index=ps.gain_index, gain_bound=s.gain_bound_rad)
+        except InfeasibleError:
+            continue
+        if alpha < design.alpha:
+            continue
+        rep = certify_product(ps, A, B, design.gains, P, tau, design.alpha, design.gamma,
+                              state_scale=s.state_scale, margin=s.certificate_margin,
+                              min_eig_p=s.min_eig_p)
+        Av, Bv, _ = lpv.evaluate(np.asarray(design.vertices_theta, float))
+        own = certify(Av, Bv, design.gains, P, tau, design.alpha, design.gamma,
+                      state_scale=s.state_scale, margin=s.certificate_margin,
+                      min_eig_p=s.min_eig_p)
+        nums, reasons = check_constraints(P, design.gains, s.state_scale, s.gain_bound_rad)
+        if not (rep.certified and own.certified and not reasons):
+            continue
+        old = design.certificate
+        own.gamma_required, own.gamma_holds = old.gamma_required, old.gamma_holds
+        design.P, design.tau, design.certificate = P, tau, own
+        design.max_eig_phi, design.min_eig_P = own.max_eig_phi, own.min_eig_P
+        design.extra["constraints"] = nums
+        design.extra["residual_report"] = rep
+        design.extra["product_set"] = ps
+        design.extra["residual_P_source"] = "fixed-gain analysis over the product set"
+        return
 
 
 def scheduling_of(design, reduction: dict | None):
