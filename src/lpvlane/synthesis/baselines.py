@@ -46,11 +46,14 @@ def lqr_gains(lpv: AffineLPV, vertices_theta: np.ndarray, q_diag, r: float) -> n
 
 def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
                          margin: float, rel_tol: float = 0.05, pairs=None, gain_index=None,
-                         gain_bound: float | None = None):
+                         gain_bound: float | None = None, search: bool = True):
     """P, tau and the largest alpha (bisection) for which the paper's P-form conditions hold
     with FIXED gains K (every pair, as :func:`lpvlane.synthesis.certificate.certify` checks).
 
-    Returns ``(alpha, P, tau, report)``; raises InfeasibleError when not even alpha = 0 holds.
+    ``alpha_hi`` is tried first (one solve when it holds). ``search=False``: only
+    ``alpha_hi`` (a caller that needs exactly that decay rate skips the bisection).
+    Returns ``(alpha, P, tau, report)``; raises InfeasibleError when not even alpha = 0 (with
+    ``search=False``: ``alpha_hi``) holds.
     """
     A = np.asarray(A, float)
     nv, n = A.shape[0], A.shape[1]
@@ -96,14 +99,14 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
                       gain_index=gain_index, pairs=pairs)
         return (po, float(tau.value), rep) if rep.certified else None
 
-    best = solve(0.0)
-    if best is None:
-        raise InfeasibleError("fixed gains: no common Lyapunov certificate even at alpha = 0",
-                              {"n_vertices": nv})
     lo, hi = 0.0, alpha_hi
     res_hi = solve(hi)
     if res_hi is not None:
         return hi, *res_hi
+    best = solve(0.0) if search else None
+    if best is None:
+        raise InfeasibleError("fixed gains: no common Lyapunov certificate even at alpha = "
+                              f"{0.0 if search else alpha_hi:g}", {"n_vertices": nv})
     while hi - lo > rel_tol * max(lo, 0.05):
         mid = 0.5 * (lo + hi)
         r = solve(mid)
