@@ -84,14 +84,19 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
         m = phi(p, q) if p == q else phi(p, q) + phi(q, p)
         cons.append(0.5 * (m + m.T) << -1e-6 * np.eye(2 * n))
     prob = cp.Problem(cp.Minimize(-cp.lambda_min(P)), cons)
+    # The SCS fallback gets its own Problem (same variables): CVXPY keeps one compiled chain
+    # per Problem, so alternating solvers on one Problem recompiled it at every switch.
+    prob_scs = cp.Problem(cp.Minimize(-cp.lambda_min(P)), cons)
 
     def solve(a):
         al.value = a
         # Clarabel stops without a status near and above the largest alpha; SCS's default
         # 100000 iterations then spend seconds proving infeasibility. Its answer is only a
         # candidate for the numpy certificate either way, so it gets 5000 (as synthesis.delay).
-        if solve_first(prob, options={"SCS": {"max_iters": 5000}}) not in ("optimal",
-                                                                          "inaccurate"):
+        group = solve_first(prob, ("CLARABEL",))
+        if group == "failed":
+            group = solve_first(prob_scs, ("SCS",), {"SCS": {"max_iters": 5000}})
+        if group not in ("optimal", "inaccurate"):
             return None
         ps = np.asarray(P.value, float)
         po = ps * (1.0 / d)[:, None] * (1.0 / d)[None, :]
