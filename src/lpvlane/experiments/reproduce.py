@@ -44,9 +44,10 @@ ROBUST_DESIGNS = {"lpv_reduced_robust": "lpv-reduced-robust", "lti_robust": "lti
                   "lqr_scheduled": "lqr-scheduled"}
 DESIGNS = PAPER_DESIGNS | ROBUST_DESIGNS
 #: Designs computed in the worker processes when ``workers > 1``, longest first (measured CPU
-#: seconds); the main process designs the others and simulates every run as soon as its
-#: design is there.
-WORKER_DESIGNS = ("lqr_scheduled", "lpv_full", "lpv_reduced_robust", "lti_robust")
+#: seconds at load ~3, bench_reproduce: lpv-reduced-robust 13, lpv-full 7.1, lqr-scheduled
+#: 4.7, lti-robust 1.4); the main process designs the others and simulates every run as soon
+#: as its design is there.
+WORKER_DESIGNS = ("lpv_reduced_robust", "lpv_full", "lqr_scheduled", "lti_robust")
 #: (run name, design, speed control) of the interchange runs.
 #: The fourth entry overrides loop settings of that run only: ``lpv_reduced_estimated`` is the
 #: paper's LPV-reduced controller scheduled on the online stiffness estimate (what a car has)
