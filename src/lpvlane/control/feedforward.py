@@ -91,6 +91,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lpvlane._linalg_kernels import solve_inplace
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_choice, check_range
 from lpvlane.vehicle.lateral import AffineLPV
@@ -218,44 +219,6 @@ def curvature_at(c0: float, c1: float, c2: float, c3: float, x_m: float) -> floa
 
 
 @numba.njit(cache=True)
-def _solve_inplace(m: np.ndarray, b: np.ndarray) -> bool:
-    """Gaussian elimination with partial pivoting; ``b`` becomes the solution."""
-    n = b.shape[0]
-    scale = 0.0
-    for i in range(n):
-        for j in range(n):
-            scale = max(scale, abs(m[i, j]))
-    if not scale > 0.0:
-        return False
-    for c in range(n):
-        p = c
-        for i in range(c + 1, n):
-            if abs(m[i, c]) > abs(m[p, c]):
-                p = i
-        if not abs(m[p, c]) > 1e-12 * scale:
-            return False
-        if p != c:
-            for j in range(n):
-                t = m[c, j]
-                m[c, j] = m[p, j]
-                m[p, j] = t
-            t = b[c]
-            b[c] = b[p]
-            b[p] = t
-        for i in range(c + 1, n):
-            f = m[i, c] / m[c, c]
-            for j in range(c, n):
-                m[i, j] -= f * m[c, j]
-            b[i] -= f * b[c]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= m[i, j] * b[j]
-        b[i] = s / m[i, i]
-    return True
-
-
-@numba.njit(cache=True)
 def _model_at(coef: np.ndarray, theta: np.ndarray, ab: np.ndarray, e: np.ndarray) -> None:
     """``ab[:4, :4] = A(theta)``, ``ab[:4, 4] = B(theta)``, ``e = B_phi(theta)`` (4, 2)."""
     n = LPV_N
@@ -299,7 +262,7 @@ def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
     m[n, 0] = 1.0
     m[n, 2] = -lookahead_m
     rhs[n] = -0.5 * lookahead_m * lookahead_m * kappa_1pm
-    ok = _solve_inplace(m, rhs)
+    ok = solve_inplace(m, rhs, 1e-12) != 0.0
     for i in range(n + 1):
         out[i] = rhs[i] if ok else 0.0
     if ok:
@@ -353,7 +316,7 @@ def feedforward_inverse(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
     # The model's e_yL is the plain e_y + L e_psi; x_ref's (the camera's) has the chord term
     # -(L^2/2) kappa, whose rate the model does not contain.
     rhs[0] += 0.5 * lookahead_m * lookahead_m
-    if not _solve_inplace(m, rhs):
+    if solve_inplace(m, rhs, 1e-12) == 0.0:
         for i in range(n + 1):
             out[i] = 0.0
         return False

@@ -14,43 +14,7 @@ import math
 import numba
 import numpy as np
 
-
-@numba.njit(cache=True)
-def _lu_solve_inplace(a: np.ndarray, b: np.ndarray) -> float:
-    """Solve ``a x = b`` in place (a destroyed, b becomes x); returns det(a) (0.0 if singular)."""
-    n = a.shape[0]
-    det = 1.0
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > big:
-                big = abs(a[i, k])
-                p = i
-        if big == 0.0:
-            return 0.0
-        if p != k:
-            for j in range(n):
-                t = a[k, j]
-                a[k, j] = a[p, j]
-                a[p, j] = t
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
-            det = -det
-        det *= a[k, k]
-        for i in range(k + 1, n):
-            f = a[i, k] / a[k, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    a[i, j] -= f * a[k, j]
-                b[i] -= f * b[k]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= a[i, j] * b[j]
-        b[i] = s / a[i, i]
-    return det
+from lpvlane._linalg_kernels import lu_factor_inplace, lu_solve_inplace, solve_inplace
 
 
 @numba.njit(cache=True)
@@ -92,7 +56,7 @@ def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
             if k != i:
                 sub[r, :] = nrm[k, :]
                 r += 1
-        w[i] = (-1.0 if i % 2 else 1.0) * _lu_solve_inplace(sub, rhs)
+        w[i] = (-1.0 if i % 2 else 1.0) * solve_inplace(sub, rhs)
     wn = math.sqrt(np.sum(w * w))
     if wn == 0.0:
         return 1e6
@@ -114,13 +78,13 @@ def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
                 sub[r, :] = nrm[k, :]
                 x[r] = b[k]
                 r += 1
-        if _lu_solve_inplace(sub, x) == 0.0:
+        if solve_inplace(sub, x) == 0.0:
             return 1e6
         verts[i, :] = x
     for i in range(m):
         sub[i, :] = verts[i + 1, :] - verts[0, :]
     rhs[:] = 0.0
-    vol = abs(_lu_solve_inplace(sub, rhs))
+    vol = abs(solve_inplace(sub, rhs))
     return math.log(vol) if vol > 0 else 1e6
 
 
@@ -144,6 +108,7 @@ def corner_screen(l: int, pts_aug: np.ndarray, tol: float) -> tuple[int, int]:
     lu = np.empty((k, k))
     perm = np.empty(k, np.int64)
     lam = np.empty(k)
+    work = np.empty(k)
     nondeg = 0
     n_keep = 0
     while True:
@@ -153,51 +118,14 @@ def corner_screen(l: int, pts_aug: np.ndarray, tol: float) -> tuple[int, int]:
             mat[l, j] = 1.0
         # LU with partial pivoting, kept for the point solves.
         lu[:, :] = mat
-        for i in range(k):
-            perm[i] = i
-        det = 1.0
-        for c in range(k):
-            p = c
-            big = abs(lu[c, c])
-            for i in range(c + 1, k):
-                if abs(lu[i, c]) > big:
-                    big = abs(lu[i, c])
-                    p = i
-            if big == 0.0:
-                det = 0.0
-                break
-            if p != c:
-                for j in range(k):
-                    t = lu[c, j]
-                    lu[c, j] = lu[p, j]
-                    lu[p, j] = t
-                t2 = perm[c]
-                perm[c] = perm[p]
-                perm[p] = t2
-                det = -det
-            det *= lu[c, c]
-            for i in range(c + 1, k):
-                lu[i, c] /= lu[c, c]
-                f = lu[i, c]
-                if f != 0.0:
-                    for j in range(c + 1, k):
-                        lu[i, j] -= f * lu[c, j]
+        det = lu_factor_inplace(lu, perm, 0.0)
         if abs(det) > 0.5:
             nondeg += 1
             inside = True
             for q in range(pts_aug.shape[0]):
                 for i in range(k):
-                    lam[i] = pts_aug[q, perm[i]]
-                for i in range(k):
-                    s = lam[i]
-                    for j in range(i):
-                        s -= lu[i, j] * lam[j]
-                    lam[i] = s
-                for i in range(k - 1, -1, -1):
-                    s = lam[i]
-                    for j in range(i + 1, k):
-                        s -= lu[i, j] * lam[j]
-                    lam[i] = s / lu[i, i]
+                    lam[i] = pts_aug[q, i]
+                lu_solve_inplace(lu, perm, lam, work)
                 for i in range(k):
                     if lam[i] < -tol:
                         inside = False
