@@ -681,7 +681,7 @@ def _reanalyse_on_product(design, reduction: dict, lpv, theta: np.ndarray,
             alpha, P, tau, _ = analysis_certificate(
                 A, B, design.gains, state_scale=s.state_scale, gamma=design.gamma,
                 alpha_hi=design.alpha, margin=s.certificate_margin, pairs=ps.pairs,
-                gain_index=ps.gain_index, gain_bound=s.gain_bound_rad)
+                gain_index=ps.gain_index, gain_bound=s.gain_bound_rad, search=False)
         except InfeasibleError:
             continue
         if alpha < design.alpha:
