@@ -92,10 +92,11 @@ def analysis_certificate(A, B, K, *, state_scale, gamma: float, alpha_hi: float,
         al.value = a
         # Clarabel stops without a status near and above the largest alpha; SCS's default
         # 100000 iterations then spend seconds proving infeasibility. Its answer is only a
-        # candidate for the numpy certificate either way, so it gets 5000 (as synthesis.delay).
+        # candidate for the numpy certificate either way (an infeasible alpha can never pass
+        # it), so it gets 2000, as the synthesis searches (design._feasible).
         group = solve_first(prob, ("CLARABEL",))
         if group == "failed":
-            group = solve_first(prob_scs, ("SCS",), {"SCS": {"max_iters": 5000}})
+            group = solve_first(prob_scs, ("SCS",), {"SCS": {"max_iters": 2000}})
         if group not in ("optimal", "inaccurate"):
             return None
         ps = np.asarray(P.value, float)
