@@ -18,6 +18,18 @@ from lpvlane._linalg_kernels import lu_factor_inplace, lu_solve_inplace, solve_i
 
 
 @numba.njit(cache=True)
+def _rows_without(nrm: np.ndarray, i: int, sub: np.ndarray, b: np.ndarray, x: np.ndarray
+                  ) -> None:
+    """``sub`` = the facet normals without row ``i``, ``x`` = their offsets ``b``."""
+    r = 0
+    for k in range(nrm.shape[0]):
+        if k != i:
+            sub[r, :] = nrm[k, :]
+            x[r] = b[k]
+            r += 1
+
+
+@numba.njit(cache=True)
 def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
     """Log-volume of the smallest simplex with the facet normals encoded by the angles ``z``
     that contains ``pts`` (1e6 if the normals do not bound a simplex).
@@ -51,11 +63,8 @@ def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
     sub = np.empty((m, m))
     rhs = np.zeros(m)
     for i in range(nf):
-        r = 0
-        for k in range(nf):
-            if k != i:
-                sub[r, :] = nrm[k, :]
-                r += 1
+        _rows_without(nrm, i, sub, b, rhs)
+        rhs[:] = 0.0
         w[i] = (-1.0 if i % 2 else 1.0) * solve_inplace(sub, rhs)
     wn = math.sqrt(np.sum(w * w))
     if wn == 0.0:
@@ -72,12 +81,7 @@ def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
     verts = np.empty((nf, m))
     x = np.empty(m)
     for i in range(nf):
-        r = 0
-        for k in range(nf):
-            if k != i:
-                sub[r, :] = nrm[k, :]
-                x[r] = b[k]
-                r += 1
+        _rows_without(nrm, i, sub, b, x)
         if solve_inplace(sub, x) == 0.0:
             return 1e6
         verts[i, :] = x

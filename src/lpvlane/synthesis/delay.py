@@ -168,13 +168,19 @@ def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05
     solves = 0
     best, best_x = 0, None
     lo = 0
+
+    def attempt(d: int):
+        nonlocal solves
+        x = _lmi_feasible(A, B, E, K, d, dt_s, actuator_tau_s, state_scale, solvers, eps)
+        solves += 1
+        if progress is not None:
+            progress(f"delay margin: d = {d} steps {'certified' if x is not None else 'not'}")
+        return x
+
     if hi >= 1:
         # The per-vertex margin bounds the polytopic one and is often attained: try it first
         # (one solve when it holds; one extra solve in a bisection over [0, hi - 1] if not).
-        x = _lmi_feasible(A, B, E, K, hi, dt_s, actuator_tau_s, state_scale, solvers, eps)
-        solves += 1
-        if progress is not None:
-            progress(f"delay margin: d = {hi} steps {'certified' if x is not None else 'not'}")
+        x = attempt(hi)
         if x is not None:
             lo, best, best_x = hi, hi, x
         else:
@@ -182,10 +188,7 @@ def delay_margin(A, B, E, K, *, dt_s: float = 0.01, actuator_tau_s: float = 0.05
     # invariant: lo certified (0 = nothing), hi + 1 not certified-able (vertex bound)
     while lo < hi:
         mid = (lo + hi + 1) // 2
-        x = _lmi_feasible(A, B, E, K, mid, dt_s, actuator_tau_s, state_scale, solvers, eps)
-        solves += 1
-        if progress is not None:
-            progress(f"delay margin: d = {mid} steps {'certified' if x is not None else 'not'}")
+        x = attempt(mid)
         if x is not None:
             lo, best, best_x = mid, mid, x
         else:
