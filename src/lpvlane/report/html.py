@@ -18,6 +18,7 @@ RUN_COLUMNS = [
     ("ay_max_mps2", "max |a_y| [m/s^2]", 1.0, "{:.2f}"),
     ("left_lane", "left lane", None, "{}"),
     ("samples_outside_polytope", "samples outside polytope", None, "{}"),
+    ("coverage", "certified coverage [%]", 100.0, "{:.1f}"),
     ("wall_s", "wall [s]", 1.0, "{:.2f}"),
 ]
 SYN_COLUMNS = [
@@ -28,6 +29,9 @@ SYN_COLUMNS = [
     ("gamma_required", "gamma required (data)", "{:.3g}"),
     ("gamma_holds", "PCA-error assumption holds", "{}"), ("max_eig_phi", "max eig Phi", "{:.3g}"),
     ("certified", "certified", "{}"),
+    ("residual_vertices", "product-set vertices", "{}"),
+    ("residual_lmis", "product-set LMIs", "{}"),
+    ("coverage_collected_pct", "collected theta certified [%]", "{:.1f}"),
 ]
 
 
@@ -234,6 +238,13 @@ def write_report(out_dir: str | Path, results: dict, figures: dict[str, str],
         run_rows.append([html.escape(name)] + [_fmt(m.get(k), f, s) for k, _, s, f in RUN_COLUMNS])
     syn_rows = []
     for name, s in results.get("synthesis", {}).items():
+        # residual-aware certificate (#11): its product set and the certified coverage of the
+        # collected data, next to the paper's certificate of the same design
+        res = s.get("residual") or {}
+        cov = s.get("coverage_collected")
+        s = dict(s, residual_vertices=res.get("n_product_vertices"),
+                 residual_lmis=res.get("lmi_count"),
+                 coverage_collected_pct=None if cov is None else 100.0 * cov)
         syn_rows.append([html.escape(name)] + [_fmt(s.get(k), f) for k, _, f in SYN_COLUMNS])
     claim_rows = [
         ["lateral offset reduction, LPV vs LTI [%]", _fmt(paper.get("ey_reduction_pct_claimed"), "{}"),
