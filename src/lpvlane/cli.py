@@ -43,7 +43,7 @@ HANDLERS: dict[str, tuple[str, str, str]] = {
                "rebuild report.html of a reproduce folder (with campaign.json and a suite)"),
     "config": ("lpvlane.experiments.config", "cli_config",
                "check a config file and print the effective settings (or the key reference)"),
-    "evaluate": ("lpvlane.experiments.suite_run", "cli_evaluate",
+    "evaluate": ("lpvlane.cli", "cmd_evaluate",
                  "run a scenario suite (file or built-in name) on Dask into a Parquet dataset "
                  "with summary.json and report.html"),
     "presets": ("lpvlane.experiments.suite", "cli_presets",
@@ -244,6 +244,25 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if w:
             print(f"warning: {w}", file=sys.stderr)
     return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Handler of ``lpvlane evaluate``: the suite run (experiments layer) with the suite report
+    writer (report layer) handed to it."""
+    from pathlib import Path
+
+    from lpvlane.experiments.suite_run import evaluate
+    from lpvlane.experiments.suite_summary import format_summary
+    from lpvlane.report.suite_report import write_suite_report
+
+    summary = evaluate(args.suite, args.out, workers=args.workers, scheduler=args.scheduler,
+                       save_runs=args.save_runs, force=args.force,
+                       progress=not getattr(args, "no_progress", False),
+                       report=write_suite_report)
+    print(format_summary(summary))
+    print(f"wrote {Path(args.out) / 'rows'} ({summary['rows']} rows), "
+          f"{Path(args.out) / 'summary.json'}, {Path(args.out) / 'report.html'}")
+    return 1 if summary.get("task_failures") else 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:

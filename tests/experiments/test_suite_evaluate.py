@@ -18,6 +18,7 @@ import pytest
 from lpvlane.errors import ConfigError, LpvlaneError
 from lpvlane.experiments.suite import load_suite
 from lpvlane.experiments.suite_run import evaluate, read_rows
+from lpvlane.report.suite_report import write_suite_report
 
 SUITE = """
 name = "tiny"
@@ -81,7 +82,7 @@ def dask_cluster():
 def first(suite_file, tmp_path_factory, dask_cluster) -> Path:
     """The suite on a LocalCluster of 2 processes (designs made here, reused below)."""
     out = tmp_path_factory.mktemp("eval") / "a"
-    evaluate(suite_file, out, workers=2, progress=False)
+    evaluate(suite_file, out, workers=2, progress=False, report=write_suite_report)
     return out
 
 
@@ -148,7 +149,7 @@ def test_resume_after_sigkill(first, suite_file, tmp_path, dask_cluster):
     summary = evaluate(suite_file, out, scheduler=addr, progress=False)
     assert summary["this_invocation"]["runs_skipped_as_done"] == partial
     pd.testing.assert_frame_equal(_rows(out), _rows(first))
-    again = evaluate(suite_file, out, scheduler=addr, progress=False, report=False)
+    again = evaluate(suite_file, out, scheduler=addr, progress=False, report=None)
     assert again["this_invocation"]["runs_executed"] == 0
 
 

@@ -20,7 +20,8 @@ Output folder ``DIR`` (exclusive lock and manifest through :class:`lpvlane.outdi
   unchanged (``force=True`` reruns everything). Rows do not depend on the number of workers
   or their order (noise seeds come from the scenario name), except ``wall_s`` (measured).
 * ``runs/<scenario>__<controller>.parquet`` - full time series (``save_runs=True``).
-* ``summary.json``, ``report.html``, ``figures/`` - from :mod:`lpvlane.report.suite_report`.
+* ``summary.json``, ``report.html``, ``figures/`` - by the ``report`` writer :func:`evaluate`
+  is given (``lpvlane evaluate``: :mod:`lpvlane.report.suite_report`).
 * ``evaluate.log`` - settings, versions, every task.
 
 A run that diverges or spins out is a row (``stop_reason``); a worker that dies loses no
@@ -36,6 +37,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from lpvlane.atomic import atomic_write, atomic_write_bytes, atomic_write_json, sha256_obj
@@ -280,7 +282,7 @@ def _client(workers: int | None, scheduler: str | None):
 
 def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | None = None,
              scheduler: str | None = None, save_runs: bool = False, force: bool = False,
-             progress: bool = True, report: bool = True) -> dict:
+             progress: bool = True, report: Callable[..., Any] | None = None) -> dict:
     """Run a suite into ``out_dir``; returns the summary (also ``summary.json``).
 
     Parameters
@@ -292,7 +294,11 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
     save_runs : also write every run's time series to ``runs/``.
     force : rerun runs whose rows exist.
     progress : show a progress bar (tqdm, with ETA) on stderr.
-    report : write summary.json, report.html and figures.
+    report : writer of the summary page, called as ``report(folder, rows, summary,
+        runs_dir=...)`` (``lpvlane evaluate`` passes
+        :func:`lpvlane.report.suite_report.write_suite_report`: summary.json, report.html,
+        figures); None writes summary.json only. A parameter, not an import, because the
+        report layer sits above this one.
     """
     from dask.distributed import as_completed
 
@@ -461,26 +467,10 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
         wall = time.perf_counter() - t_start
         summary = summarize(rows, st, wall_s=wall, failures=failures,
                             ran=len(todo), skipped=n_done, runs_dir="runs" if save_runs else None)
-        if report:
-            from lpvlane.report.suite_report import write_suite_report
-
-            write_suite_report(folder.staging, rows, summary, runs_dir="runs" if save_runs
-                               else None)
+        if report is not None:
+            report(folder.staging, rows, summary, runs_dir="runs" if save_runs else None)
         else:
             atomic_write_json(folder.staging / "summary.json", summary)
         folder.commit(extra={"rows": len(rows)})
         log.info("done: %d rows, %.1f s, %d failures", len(rows), wall, len(failures))
     return summary
-
-
-def cli_evaluate(args) -> int:
-    """Handler of ``lpvlane evaluate``."""
-    from lpvlane.experiments.suite_summary import format_summary
-
-    summary = evaluate(args.suite, args.out, workers=args.workers, scheduler=args.scheduler,
-                       save_runs=args.save_runs, force=args.force,
-                       progress=not getattr(args, "no_progress", False))
-    print(format_summary(summary))
-    print(f"wrote {Path(args.out) / 'rows'} ({summary['rows']} rows), "
-          f"{Path(args.out) / 'summary.json'}, {Path(args.out) / 'report.html'}")
-    return 1 if summary.get("task_failures") else 0
