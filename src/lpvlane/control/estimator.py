@@ -173,6 +173,35 @@ def _lane_at_pose(c0: float, c1: float, c2: float, c3: float, px: float, py: flo
 
 
 @numba.njit(cache=True)
+def _fuse(hist, j, state, params, init: bool, period_s: float, dt_s: float, m_ey: float,
+          m_epsi: float, m_eyl: float, de_y_first: float) -> None:
+    """One alpha-beta correction of history row ``j`` with a frame's lane errors (the first
+    frame initialises the state, ``de_y = de_y_first``); the frame period falls back to the
+    control step when not larger (also NaN-safe)."""
+    if not init:
+        e_y = m_ey
+        e_psi = m_epsi
+        e_yl = m_eyl
+        de_y = de_y_first
+        state[LS_INIT] = 1.0
+    else:
+        period = period_s
+        if not (period > dt_s):
+            period = dt_s
+        alpha = params[LP_ALPHA]
+        e_y = hist[j, H_EY]
+        res = m_ey - e_y
+        e_y += alpha * res
+        de_y = hist[j, H_DEY] + params[LP_BETA] / period * res
+        e_psi = hist[j, H_EPSI] + alpha * (m_epsi - hist[j, H_EPSI])
+        e_yl = hist[j, H_EYL] + alpha * (m_eyl - hist[j, H_EYL])
+    hist[j, H_EY] = e_y
+    hist[j, H_DEY] = de_y
+    hist[j, H_EPSI] = e_psi
+    hist[j, H_EYL] = e_yl
+
+
+@numba.njit(cache=True)
 def lane_estimator_fuse(state: np.ndarray, hist: np.ndarray, params: np.ndarray, dt_s: float,
                         yaw_rate_radps: float, speed_mps: float, ay_mps2: float,
                         f_valid: float, f_time_s: float, f_e_y: float, f_e_psi: float,
@@ -226,54 +255,16 @@ def lane_estimator_fuse(state: np.ndarray, hist: np.ndarray, params: np.ndarray,
                 ph += r_i * dt_s
             m_ey, m_epsi, m_eyl, m_epsil, m_kappa = _lane_at_pose(f_c0, f_c1, f_c2, f_c3, px,
                                                                   py, ph, lk)
-            if not init:
-                e_y = m_ey
-                e_psi = m_epsi
-                e_yl = m_eyl
-                de_y = speed_mps * m_epsi
-                state[LS_INIT] = 1.0
-            else:
-                period = f_time_s - last_t
-                if not (period > dt_s):
-                    period = dt_s
-                alpha = params[LP_ALPHA]
-                e_y = hist[j, H_EY]
-                res = m_ey - e_y
-                e_y += alpha * res
-                de_y = hist[j, H_DEY] + params[LP_BETA] / period * res
-                e_psi = hist[j, H_EPSI] + alpha * (m_epsi - hist[j, H_EPSI])
-                e_yl = hist[j, H_EYL] + alpha * (m_eyl - hist[j, H_EYL])
-            hist[j, H_EY] = e_y
-            hist[j, H_DEY] = de_y
-            hist[j, H_EPSI] = e_psi
-            hist[j, H_EYL] = e_yl
+            _fuse(hist, j, state, params, init, f_time_s - last_t, dt_s, m_ey, m_epsi, m_eyl,
+                  speed_mps * m_epsi)
             state[LS_DPSIL] = m_epsil - m_epsi
             state[LS_KAPPA] = m_kappa
             state[LS_LAST_T] = f_time_s
             state[LS_NFRAMES] += 1.0
             new = False
     if new:
-        if not init:
-            e_y = f_e_y
-            e_psi = f_e_psi
-            e_yl = f_e_yl
-            de_y = hist[j0, H_VX] * f_e_psi  # v_y ~ 0 at start
-            state[LS_INIT] = 1.0
-        else:
-            alpha = params[LP_ALPHA]
-            period = f_time_s - last_t
-            if not (period > dt_s):  # also NaN-safe
-                period = dt_s
-            e_y = hist[j0, H_EY]
-            res = f_e_y - e_y
-            e_y += alpha * res
-            de_y = hist[j0, H_DEY] + params[LP_BETA] / period * res
-            e_psi = hist[j0, H_EPSI] + alpha * (f_e_psi - hist[j0, H_EPSI])
-            e_yl = hist[j0, H_EYL] + alpha * (f_e_yl - hist[j0, H_EYL])
-        hist[j0, H_EY] = e_y
-        hist[j0, H_DEY] = de_y
-        hist[j0, H_EPSI] = e_psi
-        hist[j0, H_EYL] = e_yl
+        _fuse(hist, j0, state, params, init, f_time_s - last_t, dt_s, f_e_y, f_e_psi, f_e_yl,
+              hist[j0, H_VX] * f_e_psi)  # v_y ~ 0 at start
         dpsi_l = f_e_psil - f_e_psi
         kappa = f_kappa
         for i in range(k - nd + 1, k + 1):

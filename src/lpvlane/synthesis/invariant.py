@@ -21,7 +21,7 @@ import numpy as np
 
 from lpvlane.errors import ParameterError
 from lpvlane.validation import check_positive
-from lpvlane.synthesis.lmi import solve_first
+from lpvlane.synthesis.lmi import _sym_basis, solve_first
 
 
 @dataclass(frozen=True)
@@ -407,13 +407,7 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
     n = A.shape[1]
     terms = _pair_terms(A, B, gains, gain_index, pairs, dist, lookahead_m)
     # Scaled z: z~ = D^-1 z, Az~ = D^-1 Az D, w~ = D^-1 w, Q~ = D^-1 Qz D^-1.
-    basis = []
-    for i in range(n):
-        for j in range(i, n):
-            e = np.zeros((n, n))
-            e[i, j] = e[j, i] = 1.0
-            basis.append(e)
-    basis = np.array(basis)
+    basis = _sym_basis(n)
     nq = basis.shape[0]
     q = cp.Variable(nq)
     lam = cp.Parameter(nonneg=True)
