@@ -202,3 +202,11 @@ def test_scheduling_and_feedforward_pass_through(tmp_path):
     p.write_text(SUITE.replace('[[scenario]]', '[[scenario]]\nfeedforward = "no"'))
     with pytest.raises(ConfigError, match=r"scenario 'arc-left'.*feedforward = 'no'"):
         load_suite(p)
+
+
+def test_report_must_be_a_writer(tmp_path):
+    from lpvlane.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="report = True is invalid"):
+        evaluate("standard", tmp_path / "out", workers=1, progress=False, report=True)
+    assert not (tmp_path / "out").exists()

@@ -41,7 +41,7 @@ from collections.abc import Callable
 from typing import Any
 
 from lpvlane.atomic import atomic_write, atomic_write_bytes, atomic_write_json, sha256_obj
-from lpvlane.errors import ConfigError, LpvlaneError
+from lpvlane.errors import ConfigError, LpvlaneError, ParameterError
 from lpvlane.experiments.suite import (Scenario, Suite, build_loop, build_road, build_vehicle,
                                        design_vehicle_spec, load_suite, scenario_seed)
 
@@ -300,6 +300,11 @@ def evaluate(suite: str | Path | Suite, out_dir: str | Path, *, workers: int | N
         figures); None writes summary.json only. A parameter, not an import, because the
         report layer sits above this one.
     """
+    if report is not None and not callable(report):
+        # checked before anything runs (e.g. the former ``report=True``)
+        raise ParameterError("report", report, "None or a writer report(folder, rows, summary, "
+                             "runs_dir=...), e.g. lpvlane.report.suite_report.write_suite_report",
+                             context="evaluate")
     from dask.distributed import as_completed
 
     from lpvlane.experiments.common import versions
