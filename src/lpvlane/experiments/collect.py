@@ -11,6 +11,7 @@ Output ``theta.npz``: ``theta`` (N, 5), ``t_s`` (N,), ``run_id`` (N,), ``meta`` 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -127,13 +128,21 @@ def _collect_road(i: int, st: CollectSettings, veh: VehicleParams, tyr: TyrePara
 
 def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParams | None = None,
             tyre: TyreParams | None = None, loop: ClosedLoopSettings | None = None,
-            progress: Progress | None = None, workers: int = 1, pool=None) -> dict:
+            progress: Progress | None = None, workers: int = 1, pool=None,
+            first_alone: bool = False, while_waiting: Callable[[], object] | None = None
+            ) -> dict:
     """Run the collection and return the arrays and metadata (not yet written).
 
     ``workers > 1`` simulates roads in parallel processes; the result is identical to the
     sequential one (each road is deterministic in (seed, index) and results are kept in order).
     ``pool`` (a :func:`lpvlane.procs.worker_pool` the caller keeps for later stages) is used
     instead of a pool of its own; it is not shut down here.
+
+    With worker processes, ``first_alone`` runs the first road alone and the others once it is
+    done: on a first run (empty numba cache) that road's worker compiles the closed-loop kernel
+    and the other workers load it from the cache instead of compiling it too, at the same time.
+    ``while_waiting()`` runs in this process once the first road is submitted (e.g. compiling
+    the next stage's kernels while the workers simulate).
     """
     st = settings
     veh = vehicle or load_vehicle()
@@ -150,12 +159,21 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
         # Workers die with this process and only return arrays: nothing is written by them.
         with (contextlib.nullcontext(pool) if pool is not None
               else worker_pool(min(workers, st.n_roads))) as ex:
-            futures = [ex.submit(_collect_road, i, st, veh, tyr, loop) for i in jobs]
+            def submit(idx) -> list:
+                return [ex.submit(_collect_road, i, st, veh, tyr, loop) for i in idx]
+
+            futures = submit(jobs[:1] if first_alone else jobs)
+            if while_waiting is not None:
+                while_waiting()
             parts = []
-            for i, fut in enumerate(futures):
-                parts.append(fut.result())
+            for i in jobs:
+                if i == len(futures):  # first_alone: the first road is done
+                    futures += submit(jobs[i:])
+                parts.append(futures[i].result())
                 _report(prog, i, st, parts[-1][2])
     else:
+        if while_waiting is not None:
+            while_waiting()
         parts = []
         for i in jobs:
             parts.append(_collect_road(i, st, veh, tyr, loop))

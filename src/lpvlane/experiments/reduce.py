@@ -102,6 +102,23 @@ def run_reduce(theta_npz_path: str | Path, out_json_path: str | Path | None = No
     return ReduceResult(red, red.summary, summary_text(red.summary), figs)
 
 
+def warm_kernels(m: int = 3, polytope: str = "tight-simplex",
+                 normalization: str = "minmax", full_candidates: bool = True) -> None:
+    """Compile (or load from numba's cache) the kernels :func:`run_reduce` uses.
+
+    Runs :func:`build_reduction` on 400 synthetic physical samples (speed 15-35 m/s, axle
+    stiffness 80-120 kN/rad; nothing is kept or written): the same kernels with the same
+    argument types as for collected data. A first run (empty numba cache) calls it while the
+    closed-loop kernel compiles for the collection, so the reduce stage only loads the cache.
+    """
+    rng = np.random.default_rng(0)
+    v = rng.uniform(15.0, 35.0, 400)
+    cf, cr = rng.uniform(8e4, 1.2e5, (2, 400))
+    build_reduction(np.column_stack([v, cf, cf / v, cr, cr / v]), m=m,
+                    normalization=normalization, polytope=polytope,
+                    full_candidates=full_candidates)
+
+
 def choose_m_by_certificate(theta: np.ndarray, polytope: str = "tight-simplex",
                             normalization: str = "minmax", settings=None,
                             vehicle: str = "bmw_320i", data_file: str | None = None,

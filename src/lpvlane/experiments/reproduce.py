@@ -272,7 +272,8 @@ def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
 
 def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger,
             early: Callable[[Path, dict], object] | None = None) -> dict:
-    from lpvlane.experiments.reduce import run_reduce
+    from lpvlane.experiments.reduce import run_reduce, warm_kernels
+    from lpvlane.sim.compiled import loop_kernel_cached
 
     t_start = time.perf_counter()
     st = settings
@@ -297,7 +298,14 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
     t_design = t_sim = 0.0
     try:
         with prog.stage("collect") as info:
-            data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers, pool=pool)
+            # A first run (empty numba cache): one worker compiles the closed loop on the first
+            # road (the others load it afterwards instead of compiling it too) while this
+            # process compiles the reduce stage's kernels.
+            cold = pool is not None and not loop_kernel_cached()
+            data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers, pool=pool,
+                           first_alone=cold, while_waiting=(lambda: warm_kernels(
+                               st.reduce.m, st.reduce.polytope, st.reduce.normalization))
+                           if cold else None)
             theta_path = out / "theta.npz"
             write_theta(theta_path, data)
         timings["collect_s"] = info["wall_s"]

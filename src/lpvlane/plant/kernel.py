@@ -253,10 +253,17 @@ def rhs(x: np.ndarray, u_steer: float, u_fx: float, p: np.ndarray, c: np.ndarray
     dx[S_AXLT] = (ax - ax_lt) / tau
     dx[S_AYLT] = (ay - ay_lt) / tau
     if with_stiffness:
-        aux[A_CF] = (cornering_stiffness_scalar(c, aux[A_FZ + 0])
-                     + cornering_stiffness_scalar(c, aux[A_FZ + 1]))
-        aux[A_CR] = (cornering_stiffness_scalar(c, aux[A_FZ + 2])
-                     + cornering_stiffness_scalar(c, aux[A_FZ + 3]))
+        axle_stiffness(c, aux)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def axle_stiffness(c: np.ndarray, aux: np.ndarray) -> None:
+    """Axle cornering stiffnesses ``aux[A_CF]``, ``aux[A_CR]`` [N/rad] from the wheel loads
+    ``aux[A_FZ:]`` that :func:`rhs` wrote."""
+    aux[A_CF] = (cornering_stiffness_scalar(c, aux[A_FZ + 0])
+                 + cornering_stiffness_scalar(c, aux[A_FZ + 1]))
+    aux[A_CR] = (cornering_stiffness_scalar(c, aux[A_FZ + 2])
+                 + cornering_stiffness_scalar(c, aux[A_FZ + 3]))
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -331,8 +338,13 @@ def integrate(x: np.ndarray, u_steer: float, u_fx: float, n_sub: int, dt: float,
 @numba.njit(cache=True, error_model="numpy")
 def readout(x: np.ndarray, u_steer: float, u_fx: float, p: np.ndarray, c: np.ndarray,
             dx: np.ndarray, aux: np.ndarray) -> None:
-    """Fill ``aux`` (including the axle cornering stiffness) at the state ``x``."""
-    rhs(x, u_steer, u_fx, p, c, dx, aux, True)
+    """Fill ``aux`` (including the axle cornering stiffness) at the state ``x``.
+
+    The same ``rhs(..., False)`` specialisation as :func:`integrate` plus
+    :func:`axle_stiffness` (= ``rhs(..., True)``, one compiled ``rhs`` instead of two).
+    """
+    rhs(x, u_steer, u_fx, p, c, dx, aux, False)
+    axle_stiffness(c, aux)
 
 
 @numba.njit(cache=True, error_model="numpy")

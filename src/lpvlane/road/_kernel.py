@@ -283,7 +283,7 @@ def camera_frame(geo, x: float, y: float, psi: float, s_cg: float, offsets, nois
     xs = np.empty(n)
     ys = np.empty(n)
     ws = np.empty(n)
-    m = 0
+    m = np.int64(0)  # not the literal 0: one specialisation of weighted_cubic_fit, not two
     for i in range(n):
         s = s_cg + offsets[i]
         px, py, _, _ = eval_scalar(geo, s)

@@ -33,7 +33,22 @@ from lpvlane.road.geometry import Road
 from lpvlane.sim import _loop_kernel as LK
 from lpvlane.vehicle.lateral import lane_keeping_lpv
 
-__all__ = ["simulate_compiled", "unsupported_reason"]
+__all__ = ["loop_kernel_cached", "simulate_compiled", "unsupported_reason"]
+
+
+def loop_kernel_cached() -> bool:
+    """Whether numba's on-disk cache holds a current compiled ``run_loop`` (source stamps,
+    including :mod:`lpvlane.plant._numba_cache`'s, match), without loading or compiling it.
+
+    False on a first run (empty ``NUMBA_CACHE_DIR``, or a kernel module edited since); then the
+    first simulation of each process compiles the loop (~25 s CPU). Uses numba's cache index
+    (``FunctionCache._cache_file``, numba 0.68); True when that is not available, i.e. callers
+    then behave as with a filled cache.
+    """
+    try:
+        return bool(LK.run_loop._cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001 - another numba version: assume filled
+        return True
 
 
 def _membership_of(scheduler) -> Membership | None | str:

@@ -1,0 +1,34 @@
+"""The first-run (empty numba cache) schedule of reproduce: first road alone, the next stage's
+kernels compiled meanwhile; results identical to the plain collection."""
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from lpvlane.experiments.collect import CollectSettings, collect
+
+TWO = CollectSettings(n_roads=2, road_length_m=1000.0)
+
+
+class _Recorder(ThreadPoolExecutor):
+    """A pool that logs the order of submissions (roads) and of the waiting hook."""
+
+    def __init__(self, log):
+        super().__init__(2)
+        self.log = log
+
+    def submit(self, fn, *args, **kw):
+        self.log.append(("road", args[0]))
+        return super().submit(fn, *args, **kw)
+
+
+def test_first_alone_order_and_identical_result():
+    log: list = []
+    with _Recorder(log) as pool:
+        got = collect(TWO, pool=pool, first_alone=True,
+                      while_waiting=lambda: log.append(("hook", None)))
+    # road 0 alone, the hook while it runs, road 1 only after road 0's result
+    assert log == [("road", 0), ("hook", None), ("road", 1)]
+    ref = collect(TWO)
+    np.testing.assert_array_equal(got["theta"], ref["theta"])
+    np.testing.assert_array_equal(got["run_id"], ref["run_id"])
