@@ -235,4 +235,14 @@ def verify_delay_margin(ctx, rep) -> list[str]:
         if list(again) != [int(v) for v in comp["vertex_max_steps"]]:
             out.append(f"delay_margin.compensated: vertex margins {again} != stored "
                        f"{comp['vertex_max_steps']}")
+        if "vertex_min_steps" in comp:
+            from lpvlane.synthesis.ffloop import compensated_low_steps
+
+            low = compensated_low_steps(ctx.A, ctx.B, ctx.E, K,
+                                        assumed_steps=int(comp["assumed_steps"]),
+                                        dt_s=float(comp["dt_s"]),
+                                        actuator_tau_s=float(comp["actuator_tau_s"]))
+            if list(low) != [int(v) for v in comp["vertex_min_steps"]]:
+                out.append(f"delay_margin.compensated: vertex lower margins {low} != stored "
+                           f"{comp['vertex_min_steps']}")
     return out
