@@ -49,3 +49,25 @@ def test_stiffness_parallelogram_by_hand():
 def test_disturbance_set_boundaries(v, k, ay_max, inside):
     got = disturbance_in_set(np.array([v]), np.array([k]), (10.0, 35.0), 0.02, ay_max)
     assert bool(got[0]) is inside
+
+
+def test_scheduled_gain_is_affine_in_theta_also_outside_the_simplex():
+    """The invariant LMIs at the physical vertices (which may lie outside the eta simplex) use
+    the affine extension of the online gain; convexity needs it to be exactly affine."""
+    from lpvlane.synthesis.invariant import affine_gains
+
+    rng = np.random.default_rng(3)
+    offset = np.array([20.0, 1.4e5, 7e3, 1.2e5, 6e3])
+    scale = np.array([5.0, 1e4, 2e3, 1e4, 2e3])
+    U_s = np.linalg.qr(rng.normal(size=(5, 3)))[0]
+    vertices_eta = np.array([[-1.0, -1.0, -1.0], [2.0, -1.0, -1.0], [-1.0, 2.0, -1.0],
+                             [-1.0, -1.0, 2.0]])
+    gains = rng.normal(size=(4, 1, 4))
+    th = offset + scale * rng.normal(scale=3.0, size=(2, 5))      # far outside, mostly
+    lam = 0.3
+    mix = lam * th[0] + (1 - lam) * th[1]
+    k = affine_gains(gains, np.vstack([th, mix]), offset, scale, U_s, vertices_eta)
+    assert np.allclose(k[2], lam * k[0] + (1 - lam) * k[1], rtol=1e-10, atol=1e-12)
+    # and at a vertex's theta it is that vertex's gain
+    t0 = offset + scale * (U_s @ vertices_eta[1])
+    assert np.allclose(affine_gains(gains, t0, offset, scale, U_s, vertices_eta)[0], gains[1])
