@@ -1,5 +1,5 @@
-"""The first-run (empty numba cache) schedule of reproduce: first road alone, the next stage's
-kernels compiled meanwhile; results identical to the plain collection."""
+"""The first-run (empty numba cache) schedule of reproduce: first road alone, a side job
+(kernel compiles) submitted beside it; results identical to the plain collection."""
 
 from concurrent.futures import ThreadPoolExecutor
 
@@ -18,7 +18,7 @@ class _Recorder(ThreadPoolExecutor):
         self.log = log
 
     def submit(self, fn, *args, **kw):
-        self.log.append(("road", args[0]))
+        self.log.append(("road", args[0]) if args else ("side", None))
         return super().submit(fn, *args, **kw)
 
 
@@ -26,9 +26,10 @@ def test_first_alone_order_and_identical_result():
     log: list = []
     with _Recorder(log) as pool:
         got = collect(TWO, pool=pool, first_alone=True,
-                      while_waiting=lambda: log.append(("hook", None)))
-    # road 0 alone, the hook while it runs, road 1 only after road 0's result
-    assert log == [("road", 0), ("hook", None), ("road", 1)]
+                      beside_first=lambda: log.append(("ran", None)))
+    # road 0 alone with the side job beside it, road 1 only after road 0's result
+    assert log[:2] == [("road", 0), ("side", None)] and log[-1] == ("road", 1)
+    assert ("ran", None) in log
     ref = collect(TWO)
     np.testing.assert_array_equal(got["theta"], ref["theta"])
     np.testing.assert_array_equal(got["run_id"], ref["run_id"])

@@ -129,7 +129,7 @@ def _collect_road(i: int, st: CollectSettings, veh: VehicleParams, tyr: TyrePara
 def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParams | None = None,
             tyre: TyreParams | None = None, loop: ClosedLoopSettings | None = None,
             progress: Progress | None = None, workers: int = 1, pool=None,
-            first_alone: bool = False, while_waiting: Callable[[], object] | None = None
+            first_alone: bool = False, beside_first: Callable[[], object] | None = None
             ) -> dict:
     """Run the collection and return the arrays and metadata (not yet written).
 
@@ -141,8 +141,9 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
     With worker processes, ``first_alone`` runs the first road alone and the others once it is
     done: on a first run (empty numba cache) that road's worker compiles the closed-loop kernel
     and the other workers load it from the cache instead of compiling it too, at the same time.
-    ``while_waiting()`` runs in this process once the first road is submitted (e.g. compiling
-    the next stage's kernels while the workers simulate).
+    ``beside_first`` (a picklable callable) is submitted right after the first road, so another
+    worker runs it meanwhile (e.g. compiling kernels into numba's cache); collect waits for it
+    and lets its errors through.
     """
     st = settings
     veh = vehicle or load_vehicle()
@@ -163,17 +164,18 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
                 return [ex.submit(_collect_road, i, st, veh, tyr, loop) for i in idx]
 
             futures = submit(jobs[:1] if first_alone else jobs)
-            if while_waiting is not None:
-                while_waiting()
+            side = None if beside_first is None else ex.submit(beside_first)
             parts = []
             for i in jobs:
                 if i == len(futures):  # first_alone: the first road is done
                     futures += submit(jobs[i:])
                 parts.append(futures[i].result())
                 _report(prog, i, st, parts[-1][2])
+            if side is not None:
+                side.result()
     else:
-        if while_waiting is not None:
-            while_waiting()
+        if beside_first is not None:
+            beside_first()
         parts = []
         for i in jobs:
             parts.append(_collect_road(i, st, veh, tyr, loop))

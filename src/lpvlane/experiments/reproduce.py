@@ -12,6 +12,7 @@ layer), which is what ``lpvlane reproduce`` calls next. Every stage's artefact i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -73,6 +74,17 @@ def _logger(out: Path) -> logging.Logger:
     log.addHandler(fh)
     log.propagate = False
     return log
+
+
+def _first_run_kernels(m: int, polytope: str, normalization: str) -> None:
+    """First run, in a worker beside the first collection road: compile the loop kernels of
+    :func:`lpvlane.sim.compiled.warm_loop_callees` (the road's worker then loads them), then
+    the reduce stage's (:func:`lpvlane.experiments.reduce.warm_kernels`), into numba's cache."""
+    from lpvlane.experiments.reduce import warm_kernels
+    from lpvlane.sim.compiled import warm_loop_callees
+
+    warm_loop_callees()
+    warm_kernels(m, polytope, normalization)
 
 
 def _synthesis_summary(design) -> dict:
@@ -272,7 +284,7 @@ def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
 
 def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger,
             early: Callable[[Path, dict], object] | None = None) -> dict:
-    from lpvlane.experiments.reduce import run_reduce, warm_kernels
+    from lpvlane.experiments.reduce import run_reduce
     from lpvlane.sim.compiled import loop_kernel_cached
 
     t_start = time.perf_counter()
@@ -299,13 +311,13 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
     try:
         with prog.stage("collect") as info:
             # A first run (empty numba cache): one worker compiles the closed loop on the first
-            # road (the others load it afterwards instead of compiling it too) while this
-            # process compiles the reduce stage's kernels.
+            # road (the others load it afterwards instead of compiling it too) while the other
+            # compiles part of the loop's kernels and then the reduce stage's into the cache.
             cold = pool is not None and not loop_kernel_cached()
             data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers, pool=pool,
-                           first_alone=cold, while_waiting=(lambda: warm_kernels(
-                               st.reduce.m, st.reduce.polytope, st.reduce.normalization))
-                           if cold else None)
+                           first_alone=cold, beside_first=functools.partial(
+                               _first_run_kernels, st.reduce.m, st.reduce.polytope,
+                               st.reduce.normalization) if cold else None)
             theta_path = out / "theta.npz"
             write_theta(theta_path, data)
         timings["collect_s"] = info["wall_s"]

@@ -51,6 +51,35 @@ def loop_kernel_cached() -> bool:
         return True
 
 
+def warm_loop_callees() -> list[str]:
+    """Compile (into numba's cache) the heavier kernels ``run_loop`` calls, with the argument
+    types it calls them with, in the reverse of the loop's order: feed-forward, stiffness
+    estimator, lane-state estimator (~5-7 s CPU of the ~25 s a first ``run_loop`` compile takes).
+
+    For a first run: another process that compiles ``run_loop`` at the same time (the first
+    road of the collection) compiles the tyre and plant kernels and the camera first, and then
+    loads these from the cache instead of compiling them itself. The types mirror the calls in
+    ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as :func:`simulate_compiled` passes
+    them, scalars float64, ``mode`` int64); if a call there changes, the kernel compiled here is
+    simply not used (no effect on results). Returns the names compiled.
+    """
+    from numba import types
+
+    from lpvlane.control.estimator import lane_estimator_fuse
+    from lpvlane.control.feedforward import feedforward_command
+    from lpvlane.control.stiffness import stiffness_estimator_step
+
+    f8, a1, a2 = types.float64, types.float64[::1], types.float64[:, ::1]
+    todo = ((feedforward_command, (a1, a1) + (f8,) * 5 + (types.int64, a1)),
+            (stiffness_estimator_step, (a1, a1) + (f8,) * 9 + (a1,)),
+            (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)))
+    done = []
+    for fn, sig in todo:
+        fn.compile(sig)
+        done.append(fn.py_func.__name__)
+    return done
+
+
 def _membership_of(scheduler) -> Membership | None | str:
     """The Membership behind a scheduler, None for a fixed gain, or a reason string."""
     from lpvlane.synthesis.export import OnlineController

@@ -438,9 +438,17 @@ def bounded_invariant(A, B, gains, dist: DisturbanceSet, lookahead_m: float,
     last: dict[float, np.ndarray] = {}
     direct = _DirectLMI(Gd, Hd, Cl, Cw, basis, nb, s5) if "CLARABEL" in solvers else None
     prob = None
+    # Necessary for any lam: the (1, 1) block He((sum Az / c) Qz) + lam Qz <= 0 with Qz > 0
+    # needs lam <= -2 max Re eig(sum Az / c) for every pair. Beyond it (with a margin far above
+    # solver tolerances) the LMI is infeasible and is not handed to the solver: the same answer
+    # (inf) as the solver's infeasibility certificate, without its ~0.15 s.
+    lam_cap = (1.0 + 1e-3) * min(-2.0 * float(np.max(np.linalg.eigvals(sum(acl) / c).real))
+                                 for acl, _, c in terms)
 
     def solve(lv: float) -> float:
         nonlocal prob
+        if lv > lam_cap:
+            return np.inf
         if direct is not None:
             x = direct.solve(float(lv))
             if isinstance(x, str):
