@@ -223,7 +223,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                             finish=lambda d: build_report(d, suite_dir=suite,
                                                           final_dir=args.out,
                                                           figures=drawn or None),
-                            early=lambda d, sd: drawn.update(draw_figures(d, sd)))
+                            early=lambda d, sd, parts: drawn.update(draw_figures(d, sd, parts)))
         page = Path(args.out) / "report.html"
     finally:
         prog.close()

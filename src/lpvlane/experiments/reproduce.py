@@ -237,15 +237,17 @@ def reproduce_inputs(settings: ReproduceSettings) -> dict[str, str]:
 def reproduce(settings: ReproduceSettings, out_dir: str | Path,
               progress: Progress | None = None,
               finish: Callable[[Path], object] | None = None,
-              early: Callable[[Path, dict], object] | None = None) -> dict:
+              early: Callable[[Path, dict, tuple], object] | None = None) -> dict:
     """Run the whole experiment into ``out_dir``; returns the content of ``results.json``.
 
     The folder is written through :class:`lpvlane.outdir.OutputFolder`: checked for
     writability first, locked against a second run, every artefact written into a staging
     folder and swapped in at the end with a manifest (a killed run leaves the previous complete
     run, or a folder marked incomplete). ``finish(staging)`` (the report) runs before the swap;
-    ``early(staging, settings_dict)`` (the report's figures) runs as soon as the paper's
-    designs are simulated, while the robust designs are still being computed.
+    ``early(staging, settings_dict, parts)`` (the report's figures,
+    :data:`lpvlane.report.build.FIGURE_PARTS`) runs with ``("reduction",)`` once the
+    lpv-reduced run is simulated and with ``("runs",)`` once the paper's designs are, while
+    the robust designs are still being computed.
 
     Raises
     ------
@@ -270,7 +272,7 @@ def reproduce(settings: ReproduceSettings, out_dir: str | Path,
 
 
 def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
-                    early: Callable[[Path, dict], object] | None = None) -> dict:
+                    early: Callable[[Path, dict, tuple], object] | None = None) -> dict:
     for sub in ("controllers", "runs", "figures"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     log = _logger(out)
@@ -283,7 +285,7 @@ def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
 
 
 def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger,
-            early: Callable[[Path, dict], object] | None = None) -> dict:
+            early: Callable[[Path, dict, tuple], object] | None = None) -> dict:
     from lpvlane.experiments.reduce import run_reduce
     from lpvlane.sim.compiled import loop_kernel_cached
 
@@ -350,9 +352,14 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
                     _run(run_name, design_name, speed_control, changes, designs, out, veh,
                          tyre, road, st, results_runs, sims, notes, prog, log)
             t_sim += time.perf_counter() - t1
+            # The figures while the workers still design: the reduction's once the lpv-reduced
+            # run is there, the runs' once the paper's designs are.
+            if early is not None and name == "lpv_reduced":
+                with prog.stage("figures (reduction)"):
+                    early(out, settings_dict(st), ("reduction",))
             if early is not None and all(n in designs for n in PAPER_DESIGNS):
-                with prog.stage("figures"):  # while the workers still design
-                    early(out, settings_dict(st))
+                with prog.stage("figures (runs)"):
+                    early(out, settings_dict(st), ("runs",))
                 early = None
 
         for name in DESIGNS:

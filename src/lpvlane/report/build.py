@@ -72,30 +72,42 @@ def find_suite(out: Path, suite_dir: str | Path | None = None) -> Path | None:
 
 #: The interchange runs the figures draw (the paper's designs); other runs are in the tables.
 FIGURE_RUNS: tuple[str, ...] = ("lti", "lpv_reduced", "lpv_full", "lti_no_speed_control")
+#: The two groups of figures: ``"reduction"`` (v_m, reconstruction, eta polytope: needs the
+#: ``lpv_reduced`` run only) and ``"runs"`` (trajectories, e_y, steering, scheduling, speed
+#: and roll: every run of :data:`FIGURE_RUNS`).
+FIGURE_PARTS: tuple[str, ...] = ("reduction", "runs")
 
 
-def draw_figures(out_dir: str | Path, settings: dict) -> dict[str, str]:
-    """Draw every figure of the report into ``OUT/figures``; returns {caption: relative path}.
+def draw_figures(out_dir: str | Path, settings: dict,
+                 parts: tuple[str, ...] = FIGURE_PARTS) -> dict[str, str]:
+    """Draw the figures of the report into ``OUT/figures``; returns {caption: relative path}.
 
     Needs ``theta.npz``, ``reduction.json`` and the ``runs/*.parquet`` of :data:`FIGURE_RUNS`
-    (not results.json): ``lpvlane reproduce`` calls it as soon as the paper's runs exist, while
-    the robust designs are still being computed, and hands the result to :func:`build_report`.
-    ``settings`` is the run's settings dict (road preset, speed plan).
+    (not results.json): ``lpvlane reproduce`` draws the ``"reduction"`` part once the
+    lpv-reduced run exists and the ``"runs"`` part once the paper's runs exist, while the
+    robust designs are still being computed, and hands the result to :func:`build_report`.
+    ``settings`` is the run's settings dict (road preset, speed plan); ``parts`` a subset of
+    :data:`FIGURE_PARTS` (captions in the report's order when both are drawn).
     """
     from lpvlane.experiments.collect import read_theta
+    from lpvlane.validation import check_choice
 
+    for part in parts:
+        check_choice("parts", part, FIGURE_PARTS)
     out = Path(out_dir)
     sims = {}
-    for name in FIGURE_RUNS:
+    for name in FIGURE_RUNS if "runs" in parts else ("lpv_reduced",):
         p = out / "runs" / f"{name}.parquet"
         if p.exists():
             sims[name] = SimResult.from_parquet(p)
+    data = read_theta(out / "theta.npz")
+    figures = _reduction_figures(out, data, sims) if "reduction" in parts else {}
+    if "runs" not in parts:
+        return figures
     preset = settings.get("road", "interchange")
     road = get_road(preset)
     label = rf.road_label(road, preset)
-    data = read_theta(out / "theta.npz")
     fig_dir = out / "figures"
-    figures = _reduction_figures(out, data, sims)
     with_sc = {k: v for k, v in sims.items() if k in ("lti", "lpv_reduced", "lpv_full")}
     everything = dict(sims)
     if everything:
