@@ -76,6 +76,11 @@ def _logger(out: Path) -> logging.Logger:
     return log
 
 
+def _worker_ready() -> None:
+    """No-op job: unpickling it imports this module (the synthesis stack, ~0.8 s) in a worker
+    while the main process reduces, before the worker's first design job."""
+
+
 def _first_run_kernels(m: int, polytope: str, normalization: str) -> None:
     """First run, in a worker beside the first collection road: compile the loop kernels of
     :func:`lpvlane.sim.compiled.warm_loop_callees` (the road's worker then loads them), then
@@ -324,6 +329,9 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
             write_theta(theta_path, data)
         timings["collect_s"] = info["wall_s"]
         log.info("collect: %d samples in %.2f s", len(data["theta"]), info["wall_s"])
+        if pool is not None:  # the workers import the synthesis stack while reduce runs here
+            for _ in range(st.workers):
+                pool.submit(_worker_ready)
 
         with prog.stage("reduce") as info:
             run_reduce(theta_path, out / "reduction.json", m=st.reduce.m,
