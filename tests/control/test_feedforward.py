@@ -5,8 +5,9 @@ import pytest
 
 from lpvlane.control.feedforward import (REF_CURRENT, REF_INVERSE, REF_STEADY,
                                          CurvatureFeedforward, FeedforwardSettings,
-                                         curvature_and_rate, curvature_at,
-                                         feedforward_command, feedforward_reference, pack_lpv)
+                                         chord_offset, chord_slope, curvature_and_rate,
+                                         curvature_at, feedforward_command,
+                                         feedforward_reference, pack_lpv)
 from lpvlane.errors import ParameterError
 from lpvlane.road.camera import LaneMeasurement
 from lpvlane.vehicle import load_vehicle
@@ -31,10 +32,31 @@ def test_closed_loop_steady_state_has_zero_offset(vx, cf, cr, kappa):
         d_ff = d_ss - k @ x_ss
         # Independent solve of the closed loop (A + B K) x + B d_ff + B_phi phi = 0.
         x = np.linalg.solve(a + b @ k[None, :], -(b[:, 0] * d_ff + e @ phi))
-        e_y = x[0] - L * x[2] + 0.5 * L**2 * kappa  # chord term of the look-ahead point
+        e_y = x[0] - L * x[2] + chord_offset(L, kappa)  # chord term of the look-ahead point
         assert abs(e_y) < 1e-9
         assert x[3] == pytest.approx(vx * kappa, rel=1e-9)  # steady yaw rate
         assert np.allclose(x, x_ss, atol=1e-9)
+
+
+@pytest.mark.parametrize("radius_m, sign", [(40.0, 1.0), (80.0, -1.0), (600.0, 1.0)])
+def test_chord_term_is_the_lane_offset_of_the_lookahead_point(radius_m, sign):
+    """A car on the lane centre of a circle, heading along it: the exact e_yL of its
+    look-ahead point (the road's Frenet projection, as the loop logs it) is -chord_offset;
+    the small-curvature (L^2/2) kappa is 19 mm off at R = 40 m."""
+    from lpvlane.road.geometry import Arc, Road
+
+    kappa = sign / radius_m
+    road = Road([Arc(length_m=200.0, radius_m=radius_m,
+                     direction="left" if sign > 0 else "right")])
+    s0 = 50.0
+    (x, y), psi = road.position(s0), float(road.heading(s0))
+    pr = road.project_fast(x + L * np.cos(psi), y + L * np.sin(psi), psi, s0 + L)
+    assert pr.lateral_m == pytest.approx(-chord_offset(L, kappa), abs=2e-6)
+    if radius_m == 40.0:
+        assert abs(pr.lateral_m + 0.5 * L**2 * kappa) > 0.018
+    h = 1e-7
+    assert chord_slope(L, kappa) == pytest.approx(
+        (chord_offset(L, kappa + h) - chord_offset(L, kappa - h)) / (2 * h), rel=1e-6)
 
 
 def test_singular_model_gives_no_feedforward():
@@ -93,7 +115,7 @@ def test_reference_modes():
         d_act += dt / tau * (out[4] - d_act)
         x = x + dt * (a @ x + b[:, 0] * d_act + e @ np.array([theta[0] * kap, -L * kap]))
         worst = max(worst, abs(x[0] - L * x[2]))
-    cam = x - np.array([0.5 * L**2 * (kap + rate * dt), 0.0, 0.0, 0.0])  # camera e_yL
+    cam = x - np.array([chord_offset(L, kap + rate * dt), 0.0, 0.0, 0.0])  # camera e_yL
     assert worst < 0.01 and np.allclose(cam, out[:4], atol=2e-3)
     ref_s = np.zeros(5)
     assert feedforward_reference(COEF, theta, kap, L, ref_s)  # the static one lags far more
@@ -117,3 +139,28 @@ def test_bad_settings():
         FeedforwardSettings(reference_lead_s=-0.1)
     with pytest.raises(ParameterError, match="latency_s"):
         CurvatureFeedforward(lane_keeping_lpv(VEH), L, latency_s=2.0)
+
+
+def test_design_reference_resolves_per_controller():
+    """The loop's default reference "design" takes the controller's own (controller.json
+    ``feedforward``), "steady" without one; an explicit reference overrides every controller;
+    a bad entry is a one-line error naming the key."""
+    from lpvlane.control.feedforward import resolve_reference
+    from lpvlane.control.lateral import fixed_gain_controller
+    from lpvlane.sim import ClosedLoopSettings
+
+    k = np.array([-0.04, -0.005, -0.14, -0.006])
+    plain = fixed_gain_controller(k, 0.5)
+    own = fixed_gain_controller(k, 0.5)
+    own.feedforward = {"reference": "current", "reference_lead_s": 0.2}
+    st = ClosedLoopSettings()
+    assert st.feedforward_tuning.reference == "design"
+    ft = resolve_reference(st, own).feedforward_tuning
+    assert (ft.reference, ft.reference_lead(), ft.reference_mode) == ("current", 0.2, REF_CURRENT)
+    ft = resolve_reference(st, plain).feedforward_tuning
+    assert (ft.reference, ft.reference_lead(), ft.reference_mode) == ("steady", 0.0, REF_STEADY)
+    explicit = ClosedLoopSettings(feedforward_tuning=FeedforwardSettings(reference="steady"))
+    assert resolve_reference(explicit, own) is explicit
+    own.feedforward = {"reference": "current", "reference_lead_s": -0.1}
+    with pytest.raises(ParameterError, match="feedforward.reference_lead_s"):
+        resolve_reference(st, own)

@@ -100,6 +100,25 @@ def test_short_road_noise_latency_and_scheduling(kind, reference):
     assert a.meta["samples_outside_polytope"] > 0  # the projection path ran too
 
 
+def test_design_reference_scheduled_alike():
+    """A controller's own feed-forward reference (controller.json ``feedforward``, here the
+    "scheduled" state-reference lead) is resolved by ``simulate`` for both engines; the
+    same concrete setting given explicitly gives the same run."""
+    st = ClosedLoopSettings(camera=CameraSettings(latency_s=0.1))
+    ctrl = _lpv_controller("simplex")
+    ctrl.feedforward = {"reference": "scheduled", "reference_lead_s": 0.1}
+    a = _python(VEH, TYRE, _short_road(), ctrl, st, log_every=5)
+    b = simulate(VEH, TYRE, _short_road(), ctrl, st, log_every=5, engine="compiled")
+    _compare(a, b)
+    ctrl.feedforward = None
+    explicit = dataclasses.replace(st, feedforward_tuning=FeedforwardSettings(
+        reference="scheduled", reference_lead_s=0.1))
+    c = simulate(VEH, TYRE, _short_road(), ctrl, explicit, log_every=5, engine="compiled")
+    assert np.array_equal(b["e_y_m"], c["e_y_m"])
+    d = simulate(VEH, TYRE, _short_road(), ctrl, st, log_every=5, engine="compiled")
+    assert not np.array_equal(c["e_y_m"], d["e_y_m"])  # without it: "steady"
+
+
 def _both(ctrl_fn, st):
     """(Python, compiled) outcome: the SimulationError raised, or the result."""
     out = []

@@ -179,6 +179,16 @@ def test_delay_aware_reduced_robust_meets_compensated_target(setup):
         assert min(comp["vertex_max_steps"]) * comp["dt_s"] >= FAST.compensated_target_s - 1e-9
     data = controller_dict(d, veh, red)
     assert verify_controller_json(data).certified
+    # its own feed-forward reference (SynthesisSettings.robust_reference*), re-checked, and
+    # what the online controller hands the loop
+    ff = data["feedforward"]
+    assert (ff["reference"], ff["reference_lead_s"]) == ("scheduled", FAST.robust_reference_lead_s)
+    from lpvlane.control.lateral import lateral_controller
+
+    assert lateral_controller(data, 0.5).feedforward == ff
+    for key, val in (("reference", "sideways"), ("reference_lead_s", 2.0)):
+        rep = verify_controller_json(dict(data, feedforward=dict(ff, **{key: val})))
+        assert not rep.certified and any(f"feedforward.{key}" in r for r in rep.reasons)
     bad = dict(data, delay_margin=dict(data["delay_margin"], compensated=dict(
         comp, vertex_max_steps=[v + 3 for v in comp["vertex_max_steps"]])))
     assert not verify_controller_json(bad).certified

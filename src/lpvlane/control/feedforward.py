@@ -5,13 +5,16 @@ On a bend of constant curvature ``kappa`` the scheduled model of :mod:`lpvlane.v
 ``varphi = [V_x kappa, e_psiL - e_psi = -L kappa]``) has, for every steering angle, one
 equilibrium. The feed-forward chooses the equilibrium with zero CG offset ``e_y = 0``. On a bend
 the look-ahead point ``CG + L (cos psi, sin psi)`` lies off the lane by the chord term as well,
-``e_yL = e_y + L e_psi - (L^2 / 2) kappa`` (linear in kappa; the point straight ahead is outside
+``e_yL = e_y + L e_psi - c(kappa)``, ``c = sqrt(R^2 + L^2) - R ~ (L^2 / 2) kappa`` (exact for a
+circle, :func:`chord_offset`; the point straight ahead is outside
 a bend; 0.6 m for L = 10 m on R = 80 m), which the camera measures and the model's plain output
 ``e_y = e_yL - L e_psi`` omits. ``A`` does not depend on ``e_yL``, so the five linear equations
 
-    A x_ss + B delta_ss = -B_phi varphi,      [1, 0, -L, 0] x_ss = -(L^2 / 2) kappa
+    A x_ss + B delta_ss = -B_phi varphi,      [1, 0, -L, 0] x_ss = -c(kappa)
 
-give ``x_ss = kappa * x1`` and ``delta_ss = kappa * d1`` (linear in kappa). The closed loop then
+give ``x_ss`` and ``delta_ss`` (linear in kappa up to the chord's higher-order terms: until
+session 10 the chord was ``(L^2/2) kappa``, which put every controller's steady CG offset
+2.4 mm off on R = 80 m and 19.5 mm on R = 40 m). The closed loop then
 steers
 
     delta = K(theta) (x - x_ss) + delta_ss  =  K(theta) x + delta_ff,
@@ -81,10 +84,34 @@ lpv-reduced-robust improves in 4 of 6 (5.7 -> 4.7, 4.7 -> 2.8, 2.4 -> 1.1, 0.45 
 worse on R 130 / 150 m) while lti gets worse in 5 of 6 (its best is 0.15-0.3 s).
 ``preview_s`` is a loop setting shared by every controller; a per-design preview would have
 to come from the design (not done).
+
+Why the preview stops mattering (ROBUST3, session 10): in ``"steady"`` the previewed part of
+the command is ``(d1 - K x1) kappa_p`` (:func:`feedforward_share`: ``rho = (d1 - K x1) / d1``
+of the unit equilibrium ``[x1, d1]``). For ``lpv-reduced-robust`` (and ``lti-robust``)
+``rho`` crosses 0 near 16 m/s: the feedback alone produces the steady steer, the previewed
+part vanishes, and RMS e_y is flat in ``preview_s`` at 57 km/h (constant-speed S-bend R 114 m: 5.3 /
+5.5 / 5.6 / 5.9 mm at 0 / 0.1 / 0.15 / 0.3 s) while lti (``rho`` 0.37) varies 1.4-8.3 mm.
+No per-controller preview can help there. ``"scheduled"`` therefore reads the STATE
+reference further ahead than the steering, by ``reference_lead_s * clip(1 - rho, 0, 1)``
+(:func:`scheduled_lead`, ``rho`` online from the controller's own gain and model; = steady
+where ``rho >= 1``, i.e. at high speed). ``lpv-reduced-robust`` stores it (controller.json
+``feedforward``, lead 0.1 s); the loop default ``reference = "design"`` uses each
+controller's own. Measured on ROBUST3's development set (27 scenarios, 100 ms latency) and a
+validation set (12), against the best of lti / lti-robust / lqr-scheduled: geo-mean ratio
+0.82 -> 0.55 (dev) and 0.78 -> 0.53 (val), beats lti 78 -> 93 % and 75 -> 92 %. The same rule
+makes the baselines worse (geo-mean 1.3-1.4 for lti, lti-robust, lqr-scheduled on dev), as
+does a constant lead (``"current"``, 0.2 s: best constant, 0.63 on dev; worse at >= 100 km/h,
+where the feed-forward carries the steer), so they keep ``"steady"``.
+
+The look-ahead chord is exact for a circle since session 10 (:func:`chord_offset`; before:
+``(L^2/2) kappa``, 2.4 mm too large at R = 80 m, 19 mm at R = 40 m, a steady CG offset common
+to every controller; lead's measurement: R 80 m lti 8.86 -> 8.00 mm, lpv-reduced-robust
+9.07 -> 8.37 mm).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -98,9 +125,12 @@ from lpvlane.vehicle.lateral import AffineLPV
 
 LPV_N, LPV_L = 4, 5
 LPV_COEF_SIZE = 16 + 80 + 4 + 20 + 8 + 40
-#: Allowed values of ``FeedforwardSettings.reference`` (the kernel's ``mode`` is the index).
-REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "inverse")
-REF_STEADY, REF_CURRENT, REF_INVERSE = 0, 1, 2
+#: Reference modes of the kernels (the kernel's ``mode`` is the index).
+REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "inverse", "scheduled")
+REF_STEADY, REF_CURRENT, REF_INVERSE, REF_SCHEDULED = 0, 1, 2, 3
+#: Allowed values of ``FeedforwardSettings.reference``: a kernel mode, or ``"design"`` (the
+#: controller's own, :func:`resolve_reference`).
+REFERENCE_CHOICES: tuple[str, ...] = ("design",) + REFERENCE_MODES
 
 
 @dataclass(frozen=True)
@@ -127,20 +157,24 @@ class FeedforwardSettings:
         noise without it drove a car off the road in 4 s; noise-free it costs 2-3x the
         millimetre RMS of lane changes (a lag the longer preview only partly undoes), so it is
         off there.
-    reference : state reference of the feedback, ``"steady"`` (default; ``x_ss`` of the
-        previewed curvature), ``"current"`` (``x_ss`` of the curvature under the car) or
-        ``"inverse"`` (first-order model inverse at the curvature under the car); see the
-        module docstring, which has the measurement behind the default.
+    reference : state reference of the feedback: ``"design"`` (default: the controller's own,
+        its controller.json ``feedforward`` entry, ``"steady"`` when it has none; see
+        :func:`resolve_reference`), or for every controller ``"steady"`` (``x_ss`` of the
+        previewed curvature), ``"current"`` (``x_ss`` of the curvature ``reference_lead_s``
+        ahead of the car), ``"inverse"`` (first-order model inverse there) or ``"scheduled"``
+        (``x_ss`` read :func:`scheduled_lead` ahead, from the gain's share of the steady
+        steer); see the module docstring, which has the measurements.
     reference_lead_s : ``"current"`` / ``"inverse"``: the curvature under the car (and its
         rate) is read this much time [s], [0, 1], ahead of the car (delays the model does not
-        contain). Default 0.
+        contain); ``"scheduled"``: the largest extra lead of the state reference over the
+        steering preview (:func:`scheduled_lead`). Default 0 (``"design"``: the controller's).
     """
 
     preview_s: float = 0.15
     max_preview_m: float = 30.0
     curvature_filter_s: float | None = None
     curvature_filter_per_noise: float = 10.0
-    reference: str = "steady"
+    reference: str = "design"
     reference_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -151,25 +185,45 @@ class FeedforwardSettings:
                         context="FeedforwardSettings")
         check_range("curvature_filter_per_noise", self.curvature_filter_per_noise, 0.0, 100.0,
                     context="FeedforwardSettings")
-        check_choice("reference", self.reference, REFERENCE_MODES, context="FeedforwardSettings")
+        check_choice("reference", self.reference, REFERENCE_CHOICES,
+                     context="FeedforwardSettings")
         check_range("reference_lead_s", self.reference_lead_s, 0.0, 1.0,
                     context="FeedforwardSettings")
 
     def reference_lead(self) -> float:
         """Time ahead of the car [s] where the modes other than ``"steady"`` read the
-        curvature under the car (:attr:`reference_lead_s`; 0 for ``"steady"``)."""
-        return 0.0 if self.reference == "steady" else self.reference_lead_s
+        curvature under the car (:attr:`reference_lead_s`; 0 for ``"steady"`` and for an
+        unresolved ``"design"``)."""
+        return 0.0 if self.reference in ("steady", "design") else self.reference_lead_s
 
     @property
     def reference_mode(self) -> int:
-        """Kernel code of :attr:`reference` (its index in :data:`REFERENCE_MODES`)."""
-        return REFERENCE_MODES.index(self.reference)
+        """Kernel code of :attr:`reference` (its index in :data:`REFERENCE_MODES`; an
+        unresolved ``"design"`` is ``"steady"``, what a controller without its own gets)."""
+        return REF_STEADY if self.reference == "design" else REFERENCE_MODES.index(self.reference)
 
     def filter_time_s(self, camera_noise_m: float) -> float:
         """Curvature low-pass time constant [s] for a camera with this point noise std [m]."""
         if self.curvature_filter_s is not None:
             return float(self.curvature_filter_s)
         return min(2.0, self.curvature_filter_per_noise * float(camera_noise_m))
+
+
+def resolve_reference(settings, lateral):
+    """The loop settings with ``feedforward_tuning.reference = "design"`` replaced by the
+    controller's own reference (``lateral.feedforward``, from its controller.json; ``"steady"``
+    with lead 0 when it has none). Other references, or a loop without feed-forward, are
+    returned unchanged (the same object). Both loops call this first, so the compiled and the
+    Python loop run the same concrete mode."""
+    from lpvlane.synthesis.ffloop import design_reference
+
+    ft = settings.feedforward_tuning
+    if ft.reference != "design":
+        return settings
+    entry = getattr(lateral, "feedforward", None)
+    ref, lead = ("steady", 0.0) if entry is None else design_reference(entry, "controller")
+    return dataclasses.replace(settings, feedforward_tuning=dataclasses.replace(
+        ft, reference=ref, reference_lead_s=lead))
 
 
 def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
@@ -186,12 +240,12 @@ def model_steer_lag_s(steer_time_constant_s: float) -> float:
 
 
 def current_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,
-                       filter_s: float) -> float:
+                       filter_s: float, lead_s: float | None = None) -> float:
     """Distance ahead of the capture point of the curvature under the car now [m] (the
-    frame's age plus the low-pass lag, plus ``reference_lead_s``), for the
-    modes other than ``"steady"``."""
-    return min(speed_mps * (latency_s + filter_s + settings.reference_lead()),
-               settings.max_preview_m)
+    frame's age plus the low-pass lag, plus ``lead_s``, default ``reference_lead_s``), for
+    the modes other than ``"steady"``."""
+    lead = settings.reference_lead() if lead_s is None else float(lead_s)
+    return min(speed_mps * (latency_s + filter_s + lead), settings.max_preview_m)
 
 
 @numba.njit(cache=True)
@@ -246,6 +300,25 @@ def _model_at(coef: np.ndarray, theta: np.ndarray, ab: np.ndarray, e: np.ndarray
 
 
 @numba.njit(cache=True)
+def chord_offset(lookahead_m: float, kappa_1pm: float) -> float:
+    """Offset [m] of the lane from the point ``lookahead_m`` ahead on the tangent of a circle
+    of curvature ``kappa_1pm`` through the CG (positive for a left bend):
+    ``sqrt(R^2 + L^2) - R = L u / (1 + sqrt(1 + u^2))``, ``u = L kappa`` (the camera's exact
+    e_yL of a car on the lane centre; ``(L^2/2) kappa`` to first order, 2.4 mm less at
+    R = 80 m and 19.5 mm less at R = 40 m for L = 10 m)."""
+    u = lookahead_m * kappa_1pm
+    return lookahead_m * u / (1.0 + math.sqrt(1.0 + u * u))
+
+
+@numba.njit(cache=True)
+def chord_slope(lookahead_m: float, kappa_1pm: float) -> float:
+    """``d chord_offset / d kappa`` [m^2] = ``L^2 / (s (1 + s))``, ``s = sqrt(1 + (L kappa)^2)``."""
+    u = lookahead_m * kappa_1pm
+    r = math.sqrt(1.0 + u * u)
+    return lookahead_m * lookahead_m / (r * (1.0 + r))
+
+
+@numba.njit(cache=True)
 def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
                           lookahead_m: float, out: np.ndarray) -> bool:
     """Equilibrium ``[x_ss, delta_ss]`` with zero CG offset on curvature ``kappa_1pm``."""
@@ -261,7 +334,7 @@ def feedforward_reference(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
         rhs[i] = -(e[i, 0] * phi0 + e[i, 1] * phi1)
     m[n, 0] = 1.0
     m[n, 2] = -lookahead_m
-    rhs[n] = -0.5 * lookahead_m * lookahead_m * kappa_1pm
+    rhs[n] = -chord_offset(lookahead_m, kappa_1pm)
     ok = solve_inplace(m, rhs, 1e-12) != 0.0
     for i in range(n + 1):
         out[i] = rhs[i] if ok else 0.0
@@ -295,41 +368,94 @@ def feedforward_inverse(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
 
     Exact path following (``e_y = 0``) of ``x' = A x + B delta + B_phi varphi(kappa)`` needs
     ``delta(s) = D(s) kappa(s)``, ``x(s) = X(s) kappa(s)``; to first order in ``s``,
-    ``M [X0; D0] = [-B_phi varphi(1); -L^2/2]`` (the equilibrium) and
-    ``M [X1; D1] = [X0 + (L^2/2) e_1; 0]``, ``M = [[A, B], [C, 0]]``, ``C = [1, 0, -L, 0]``
-    (``x_ref``'s e_yL is the camera's, with the chord term ``-(L^2/2) kappa``). Then
+    ``[X0 kappa; D0 kappa]`` = the exact equilibrium at kappa, ``[X0; D0]`` its slope
+    (``M [X0; D0] = [-B_phi varphi(1); -c'(kappa)]``) and
+    ``M [X1; D1] = [X0 + c'(kappa) e_1; 0]``, ``M = [[A, B], [C, 0]]``, ``C = [1, 0, -L, 0]``
+    (``x_ref``'s e_yL is the camera's, with the chord term ``-c(kappa)``). Then
     ``x_ref = X0 kappa + X1 kappa'`` and, through the steering lag ``tau``,
     ``delta_ff = D0 kappa + (D1 + tau D0) kappa'``.
     """
     n = LPV_N
-    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
-    if not ok:
-        return False
+    # d [x_ss; delta_ss] / d kappa at kappa: the equilibrium with the chord's slope (the
+    # equilibrium is linear in kappa except for the exact chord term)
     m = np.zeros((n + 1, n + 1))
     e = np.zeros((n, 2))
     _model_at(coef, theta, m, e)
     m[n, 0] = 1.0
     m[n, 2] = -lookahead_m
+    dx = np.zeros(n + 1)
+    for i in range(n):
+        dx[i] = -(e[i, 0] * theta[0] - e[i, 1] * lookahead_m)
+    dx[n] = -chord_slope(lookahead_m, kappa_1pm)
+    if solve_inplace(m.copy(), dx, 1e-12) == 0.0:
+        for i in range(n + 1):
+            out[i] = 0.0
+        return False
+    if not feedforward_reference(coef, theta, kappa_1pm, lookahead_m, out):
+        return False
     rhs = np.zeros(n + 1)
     for i in range(n):
-        rhs[i] = out[i]
+        rhs[i] = dx[i]
     # The model's e_yL is the plain e_y + L e_psi; x_ref's (the camera's) has the chord term
-    # -(L^2/2) kappa, whose rate the model does not contain.
-    rhs[0] += 0.5 * lookahead_m * lookahead_m
+    # -chord_offset(L, kappa), whose rate the model does not contain.
+    rhs[0] += chord_slope(lookahead_m, kappa_1pm)
     if solve_inplace(m, rhs, 1e-12) == 0.0:
         for i in range(n + 1):
             out[i] = 0.0
         return False
-    d0 = out[n]
     for i in range(n):
-        out[i] = out[i] * kappa_1pm + rhs[i] * dkappa_1pmps
-    out[n] = d0 * kappa_1pm + (rhs[n] + steer_lag_s * d0) * dkappa_1pmps
+        out[i] = out[i] + rhs[i] * dkappa_1pmps
+    out[n] = out[n] + (rhs[n] + steer_lag_s * dx[n]) * dkappa_1pmps
     for i in range(n + 1):
         if not math.isfinite(out[i]):
             for j in range(n + 1):
                 out[j] = 0.0
             return False
     return True
+
+
+@numba.njit(cache=True)
+def feedforward_share(coef: np.ndarray, theta: np.ndarray, xi: np.ndarray, gains: np.ndarray,
+                      lookahead_m: float) -> float:
+    """Share of the steady steer that the feed-forward path carries,
+    ``rho = (d1 - K x1) / d1`` at ``theta`` with ``K = sum_p xi_p K_p`` (gains (P, 4)),
+    ``[x1, d1]`` the equilibrium per unit curvature (small-curvature chord ``L^2/2``).
+    ``rho ~ 0``: the feedback alone produces the steady steer, the previewed part of the
+    ``"steady"`` command vanishes. NaN if the equilibrium is singular or ``d1 = 0``."""
+    n = LPV_N
+    m = np.zeros((n + 1, n + 1))
+    e = np.zeros((n, 2))
+    _model_at(coef, theta, m, e)
+    rhs = np.zeros(n + 1)
+    for i in range(n):
+        rhs[i] = -(e[i, 0] * theta[0] - e[i, 1] * lookahead_m)
+    m[n, 0] = 1.0
+    m[n, 2] = -lookahead_m
+    rhs[n] = -0.5 * lookahead_m * lookahead_m
+    if solve_inplace(m, rhs, 1e-12) == 0.0 or rhs[n] == 0.0:
+        return math.nan
+    kx = 0.0
+    for i in range(n):
+        g = 0.0
+        for p in range(xi.shape[0]):
+            g += xi[p] * gains[p, i]
+        kx += g * rhs[i]
+    return (rhs[n] - kx) / rhs[n]
+
+
+@numba.njit(cache=True)
+def scheduled_lead(coef: np.ndarray, theta: np.ndarray, xi: np.ndarray, gains: np.ndarray,
+                   lookahead_m: float, preview_s: float, lead_max_s: float) -> float:
+    """Time ahead of the car [s] of the ``"scheduled"`` state reference:
+    ``preview_s + lead_max_s * clip(1 - rho, 0, 1)`` with ``rho`` of :func:`feedforward_share`
+    (the steering preview where the feed-forward carries the steady steer, ``rho >= 1``; up
+    to ``lead_max_s`` more where the feedback carries it, ``rho <= 0``; ``preview_s`` if
+    ``rho`` is undefined)."""
+    rho = feedforward_share(coef, theta, xi, gains, lookahead_m)
+    if not math.isfinite(rho):
+        return preview_s
+    w = min(1.0, max(0.0, 1.0 - rho))
+    return preview_s + lead_max_s * w
 
 
 @numba.njit(cache=True)
@@ -345,10 +471,11 @@ def feedforward_command(coef: np.ndarray, theta: np.ndarray, kappa_p_1pm: float,
     if mode == REF_INVERSE:
         return feedforward_inverse(coef, theta, kappa_now_1pm, dkappa_now_1pmps, lookahead_m,
                                    steer_lag_s, out)
-    ok = feedforward_reference(coef, theta, 1.0, lookahead_m, out)
-    for i in range(LPV_N):
-        out[i] *= kappa_now_1pm
-    out[LPV_N] *= kappa_p_1pm
+    # "current" and "scheduled" (which reads kappa_now at its own lead)
+    ok = feedforward_reference(coef, theta, kappa_p_1pm, lookahead_m, out)
+    d_ss = out[LPV_N]
+    ok = feedforward_reference(coef, theta, kappa_now_1pm, lookahead_m, out) and ok
+    out[LPV_N] = d_ss if ok else 0.0
     return ok
 
 
@@ -394,15 +521,18 @@ class CurvatureFeedforward:
         self._kappa = float(curvature_lowpass(self._kappa, k, float(dt_s), self.filter_s))
         return self._kappa
 
-    def current_curvature(self, frame, speed_mps: float, dt_s: float) -> tuple[float, float]:
-        """Low-passed curvature [1/m] under the car now and its rate [1/(m s)] (modes other
-        than ``"steady"``; (0, 0) for ``"steady"``, which does not use them); call once per
+    def current_curvature(self, frame, speed_mps: float, dt_s: float,
+                          lead_s: float | None = None) -> tuple[float, float]:
+        """Low-passed curvature [1/m] under the car now (``lead_s`` ahead of it, default
+        ``settings.reference_lead()``) and its rate [1/(m s)] (modes other than
+        ``"steady"``; (0, 0) for ``"steady"``, which does not use them); call once per
         control step of ``dt_s``."""
         if self.settings.reference_mode == REF_STEADY:
             return 0.0, 0.0
         k, dk = 0.0, 0.0
         if frame is not None and frame.valid:
-            x = current_distance_m(self.settings, speed_mps, self.latency_s, self.filter_s)
+            x = current_distance_m(self.settings, speed_mps, self.latency_s, self.filter_s,
+                                   lead_s)
             c = frame.coefficients
             k, dk = curvature_and_rate(float(c[0]), float(c[1]), float(c[2]), float(c[3]), x,
                                        float(speed_mps))

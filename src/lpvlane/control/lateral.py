@@ -67,6 +67,11 @@ class ScheduledStateFeedback:
         Steering command limit [rad] (commands beyond it are clipped and counted).
     design : str
         Name of the design, for logs.
+    feedforward : dict or None
+        The design's own feed-forward reference (controller.json ``feedforward``:
+        ``{"reference", "reference_lead_s"}``), used by loops whose
+        ``feedforward_tuning.reference`` is ``"design"`` (the default; see
+        :func:`lpvlane.control.feedforward.resolve_reference`); None: ``"steady"``.
     """
 
     scheduler: Scheduler
@@ -74,10 +79,15 @@ class ScheduledStateFeedback:
     design: str = ""
     stats: LateralStats = field(default_factory=LateralStats)
     last_xi: np.ndarray | None = None
+    feedforward: dict | None = None
 
     def __post_init__(self) -> None:
         if not (self.steer_limit_rad > 0 and math.isfinite(self.steer_limit_rad)):
             raise ParameterError("steer_limit_rad", self.steer_limit_rad, "> 0 rad (finite)")
+        if self.feedforward is not None:
+            from lpvlane.synthesis.ffloop import design_reference
+
+            design_reference(self.feedforward, f"controller {self.design or '?'}")
         self._gains = np.ascontiguousarray(np.asarray(self.scheduler.gains, float).reshape(-1, 4))
         self.reset()
 
@@ -93,14 +103,22 @@ class ScheduledStateFeedback:
         self.last_xi = xi
         return xi
 
+    def schedule(self, theta: np.ndarray) -> np.ndarray:
+        """Start a control step: count it and return the convex coordinates xi of ``theta``
+        (pass them to :meth:`steer` of the same step)."""
+        self.stats.steps += 1
+        return self._schedule(theta)
+
     def gain(self, theta: np.ndarray) -> np.ndarray:
         """Scheduled gain K(theta) (shape (4,)) and update of the outside counter."""
         return self._schedule(theta) @ self._gains
 
-    def steer(self, x: np.ndarray, theta: np.ndarray) -> float:
-        """Steering command [rad] for error state ``x`` and scheduling vector ``theta``."""
-        self.stats.steps += 1
-        xi = self._schedule(theta)
+    def steer(self, x: np.ndarray, theta: np.ndarray, xi: np.ndarray | None = None) -> float:
+        """Steering command [rad] for error state ``x`` and scheduling vector ``theta``
+        (``xi``: its convex coordinates from :meth:`schedule` of this step, which counted
+        the step; else computed and counted here)."""
+        if xi is None:
+            xi = self.schedule(theta)
         delta = float(gain_dot(xi, self._gains, np.ascontiguousarray(x, dtype=np.float64)))
         if not math.isfinite(delta):
             raise ParameterError("steering command", delta, "finite (check the state estimate)")
@@ -112,11 +130,15 @@ class ScheduledStateFeedback:
 
 def lateral_controller(controller_json: str | Path | dict, steer_limit_rad: float
                        ) -> ScheduledStateFeedback:
-    """Rebuild the online controller from a controller.json file (or its parsed dict)."""
-    from lpvlane.synthesis.export import load_controller
+    """Rebuild the online controller from a controller.json file (or its parsed dict), with
+    the design's own feed-forward reference (its ``feedforward`` entry, if any)."""
+    from lpvlane.synthesis.export import load_controller, read_controller_json
 
-    sched = load_controller(controller_json)
-    return ScheduledStateFeedback(sched, steer_limit_rad, design=getattr(sched, "design", ""))
+    data = read_controller_json(controller_json)
+    sched = load_controller(data)
+    ff = data.get("feedforward")
+    return ScheduledStateFeedback(sched, steer_limit_rad, design=getattr(sched, "design", ""),
+                                  feedforward=ff)
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,9 @@ import numba
 import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, lane_estimator_fuse
-from lpvlane.control.feedforward import (REF_STEADY, curvature_at, curvature_and_rate,
-                                         curvature_lowpass, feedforward_command)
+from lpvlane.control.feedforward import (REF_SCHEDULED, REF_STEADY, curvature_at,
+                                         curvature_and_rate, curvature_lowpass,
+                                         feedforward_command, scheduled_lead)
 from lpvlane.control.lateral import gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
 from lpvlane.control.stiffness import stiffness_estimator_step
@@ -244,7 +245,11 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 kappa_ff = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                         held[RK.F_C0 + 3], xpv)
                 if ref_mode != REF_STEADY:
-                    xnow = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_TAU] + prm[P_FF_LEAD]),
+                    lead = prm[P_FF_LEAD]
+                    if ref_mode == REF_SCHEDULED:
+                        lead = scheduled_lead(ff_coef, theta, xi, gains, lk, prm[P_FF_PREVIEW],
+                                              prm[P_FF_LEAD])
+                    xnow = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_TAU] + lead),
                                prm[P_FF_MAXPREV])
                     kappa_now, dkappa_now = curvature_and_rate(
                         held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2], held[RK.F_C0 + 3],

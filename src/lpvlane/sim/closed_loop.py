@@ -42,7 +42,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, EstimatorSettings, LaneStateEstimator
-from lpvlane.control.feedforward import CurvatureFeedforward, FeedforwardSettings
+from lpvlane.control.feedforward import (REF_SCHEDULED, CurvatureFeedforward,
+                                         FeedforwardSettings, resolve_reference,
+                                         scheduled_lead)
 from lpvlane.control.lateral import ScheduledStateFeedback
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
 from lpvlane.control.stiffness import StiffnessEstimator, StiffnessSettings, nominal_axle_stiffness
@@ -223,6 +225,7 @@ def simulate(
         ``camera_timeout_s``; ``exc.result`` holds the log up to that point.
     """
     check_choice("engine", engine, ENGINES, context="simulate")
+    settings = resolve_reference(settings, lateral)  # "design": the controller's own reference
     engine_note = None
     if engine != "python":
         from lpvlane.sim.compiled import simulate_compiled, unsupported_reason
@@ -323,11 +326,17 @@ def simulate(
                     cf *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
                     cr *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
+            xi = lateral.schedule(theta)
             if ff is not None:
                 kappa_ff = ff.preview_curvature(frame, vx, dt)
-                kappa_now, dkappa_now = ff.current_curvature(frame, vx, dt)
+                lead = None
+                if ff.settings.reference_mode == REF_SCHEDULED and frame is not None \
+                        and frame.valid:
+                    lead = scheduled_lead(ff.coef, theta, xi, gains, lk,
+                                          ff.settings.preview_s, ff.settings.reference_lead())
+                kappa_now, dkappa_now = ff.current_curvature(frame, vx, dt, lead)
                 x_ss, d_ss = ff.reference(theta, kappa_ff, kappa_now, dkappa_now)
-            steer = lateral.steer(x_ctrl - x_ss, theta)
+            steer = lateral.steer(x_ctrl - x_ss, theta, xi=xi)
             if ff is not None:
                 steer_fb = steer
                 steer = steer_fb + d_ss

@@ -517,7 +517,17 @@ def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_
                               "assumed_latency_s": s.compensated_latency_s,
                               "input_weight": si.cost_input_weight, "redesigns": i,
                               "target_met": bool(ok)}
+    d.extra["feedforward"] = design_feedforward(s)
     return d
+
+
+def design_feedforward(s: SynthesisSettings) -> dict:
+    """controller.json ``feedforward`` entry of ``lpv-reduced-robust``: its own state reference
+    (``robust_reference``, ``robust_reference_lead_s``; see :class:`SynthesisSettings`)."""
+    lead = 0.0 if s.robust_reference == "steady" else s.robust_reference_lead_s
+    return {"reference": s.robust_reference, "reference_lead_s": float(lead),
+            "basis": "SynthesisSettings.robust_reference / robust_reference_lead_s "
+                     "(chosen on ROBUST3's development set, docs/synthesis.md section 12)"}
 
 
 def _design_paper(kind: str, reduction: dict, lpv: AffineLPV, s: SynthesisSettings,

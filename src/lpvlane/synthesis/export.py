@@ -27,7 +27,7 @@ import numpy as np
 
 from lpvlane.conventions import CONVENTIONS_TEXT, STATE_ORDER, THETA_NAMES
 from lpvlane.atomic import atomic_write_text
-from lpvlane.errors import CertificateError, ConfigError
+from lpvlane.errors import CertificateError, ConfigError, LpvlaneError
 from lpvlane.synthesis.delay import verify_delay_margin as _delay_check
 from lpvlane.synthesis.hinf import verify_l2_gain as _l2_check
 from lpvlane.synthesis.certificate import CertificateReport, certify
@@ -186,6 +186,8 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         out["delay_margin"] = extra["delay_margin"]
     if extra.get("l2_gain") is not None:  # issue #10 (synthesis.hinf)
         out["l2_gain"] = extra["l2_gain"]
+    if extra.get("feedforward") is not None:  # the design's own feed-forward reference
+        out["feedforward"] = extra["feedforward"]
     return out
 
 
@@ -529,6 +531,21 @@ for _name, _key, _fn in (("vehicle", None, _check_vehicle), ("scalars", None, _c
 # issue #10: the delay-margin certificate (numpy re-check in synthesis.delay)
 register_recheck("delay margin", "delay_margin", _delay_check)
 register_recheck("l2 gain", "l2_gain", _l2_check)
+
+
+def _feedforward_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The design's feed-forward reference entry: known mode, lead in range
+    (:func:`lpvlane.synthesis.ffloop.design_reference`)."""
+    from lpvlane.synthesis.ffloop import design_reference
+
+    try:
+        design_reference(ctx.data["feedforward"], "controller.json")
+    except LpvlaneError as exc:
+        return [str(exc)]
+    return []
+
+
+register_recheck("feedforward", "feedforward", _feedforward_check)
 
 
 def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,

@@ -55,7 +55,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigvals, solve_discrete_lyapunov
 
+from lpvlane.errors import ParameterError
 from lpvlane.synthesis.sampled import zoh_blocks
+from lpvlane.validation import check_choice, check_range
 
 #: Output scales of z (CG offset [m], steering deviation [rad]).
 OUTPUT_SCALE: tuple[float, float] = (0.1, 0.05)
@@ -271,3 +273,27 @@ def compensated_low_steps(A, B, E, K, *, assumed_steps: int, dt_s: float = 0.01,
     the assumed one over-compensates); ``assumed_steps + 1`` if not even the nominal is."""
     return _stable_run(A, B, E, K, assumed_steps, range(assumed_steps, -1, -1), dt_s,
                        actuator_tau_s, assumed_steps + 1)
+
+
+#: Reference modes a controller.json ``feedforward`` entry may name.
+DESIGN_REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "scheduled")
+
+
+def design_reference(entry: object, context: str = "controller.json") -> tuple[str, float]:
+    """(reference, reference_lead_s) of a controller.json ``feedforward`` entry
+    ``{"reference": "steady" | "current" | "scheduled", "reference_lead_s": [0, 1] s}``
+    (:class:`lpvlane.control.feedforward.FeedforwardSettings`); bad entries are a
+    one-line :class:`ParameterError` naming the key."""
+    if not isinstance(entry, dict):
+        raise ParameterError("feedforward", entry, "a table {reference, reference_lead_s}", context)
+    extra = sorted(set(entry) - {"reference", "reference_lead_s", "basis"})
+    if extra:
+        raise ParameterError(f"feedforward.{extra[0]}", entry[extra[0]],
+                             "keys reference, reference_lead_s, basis", context)
+    ref = entry.get("reference")
+    check_choice("feedforward.reference", ref, DESIGN_REFERENCE_MODES, context=context)
+    lead = entry.get("reference_lead_s", 0.0)
+    if isinstance(lead, bool) or not isinstance(lead, (int, float)):
+        raise ParameterError("feedforward.reference_lead_s", lead, "a number in [0, 1] s", context)
+    check_range("feedforward.reference_lead_s", float(lead), 0.0, 1.0, context=context)
+    return str(ref), float(lead)

@@ -147,6 +147,21 @@ class SynthesisSettings:
     delay_redesigns : int
         When the target is missed, ``lpv-reduced-robust`` is designed again with the robust
         input weight doubled (smaller gains), at most this many times [0, 20]. Default 4.
+    robust_reference : str
+        Feed-forward state reference stored with ``lpv-reduced-robust`` (controller.json
+        ``feedforward``, used by loops whose ``feedforward_tuning.reference`` is ``"design"``,
+        the default): ``"scheduled"`` (default), ``"current"`` or ``"steady"``. Its gains make
+        ``delta_ss - K x_ss`` vanish near 16 m/s (the feedback alone produces the steady
+        steer), so with ``"steady"`` the previewed part of the command, and with it the
+        preview, disappears at 50-65 km/h. ``"scheduled"`` reads the state reference
+        ``preview_s + robust_reference_lead_s * clip(1 - rho, 0, 1)`` ahead of the car, with
+        ``rho = (d1 - K x1) / d1`` computed online from the design's own gain and model
+        (:func:`lpvlane.control.feedforward.scheduled_lead`); the steering stays at
+        ``preview_s`` (docs/synthesis.md section 12 has the measurements).
+    robust_reference_lead_s : float
+        ``"scheduled"``: the largest extra lead [s], [0, 1]; ``"current"``: the lead itself.
+        Default 0.1 s (of 0.1 / 0.15 s on ROBUST3's development set; a constant 0.2 s lead,
+        ``"current"``, was the best constant).
     """
 
     alpha: float = 0.5
@@ -179,6 +194,8 @@ class SynthesisSettings:
     compensated_latency_s: float = 0.1
     compensated_target_s: float = 0.15
     delay_redesigns: int = 4
+    robust_reference: str = "scheduled"
+    robust_reference_lead_s: float = 0.1
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -236,6 +253,10 @@ class SynthesisSettings:
         check_range("compensated_target_s", self.compensated_target_s,
                     self.compensated_latency_s, 1.0, context=ctx)
         check_int("delay_redesigns", self.delay_redesigns, 0, 20, context=ctx)
+        check_choice("robust_reference", self.robust_reference,
+                     ("steady", "current", "scheduled"), context=ctx)
+        check_range("robust_reference_lead_s", self.robust_reference_lead_s, 0.0, 1.0,
+                    context=ctx)
 
     def robust(self) -> "SynthesisSettings":
         """The settings of the robust designs: the robust LQ weights in place of the paper's."""
