@@ -86,9 +86,10 @@ def _first_run_kernels(m: int, polytope: str, normalization: str) -> None:
     :func:`lpvlane.sim.compiled.warm_loop_callees` (the road's worker then loads them), then
     the reduce stage's (:func:`lpvlane.experiments.reduce.warm_kernels`), into numba's cache."""
     from lpvlane.experiments.reduce import warm_kernels
+    from lpvlane.road.presets import highway
     from lpvlane.sim.compiled import warm_loop_callees
 
-    warm_loop_callees()
+    warm_loop_callees(highway(0, 0))
     warm_kernels(m, polytope, normalization)
 
 

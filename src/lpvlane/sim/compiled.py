@@ -51,28 +51,37 @@ def loop_kernel_cached() -> bool:
         return True
 
 
-def warm_loop_callees() -> list[str]:
-    """Compile (into numba's cache) the heavier kernels ``run_loop`` calls, with the argument
-    types it calls them with, in the reverse of the loop's order: feed-forward, stiffness
-    estimator, lane-state estimator (~5-7 s CPU of the ~25 s a first ``run_loop`` compile takes).
+def warm_loop_callees(road: Road) -> list[str]:
+    """Compile (into numba's cache) kernels ``run_loop`` calls, with the argument types it
+    calls them with: projection, camera frame, lane-state estimator, feed-forward and the plant
+    integrator (~10-13 s CPU of the ~25 s a first ``run_loop`` compile takes).
 
-    For a first run: another process that compiles ``run_loop`` at the same time (the first
-    road of the collection) compiles the tyre and plant kernels and the camera first, and then
-    loads these from the cache instead of compiling them itself. The types mirror the calls in
+    For a first run: another process compiles ``run_loop`` at the same time (the first road of
+    the collection). Its own setup compiles the tyre and plant readout kernels first (~8 s),
+    so these are in the cache by the time its type inference reaches them (the stiffness
+    estimator in between it compiles itself), and the plant integrator (which needs the tyre
+    kernel that process compiled) comes last. The types mirror the calls in
     ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as :func:`simulate_compiled` passes
-    them, scalars float64, ``mode`` int64); if a call there changes, the kernel compiled here is
-    simply not used (no effect on results). Returns the names compiled.
+    them, scalars float64, ints int64, ``road.kernel_data()`` for the road); if a call there
+    changes, the kernel compiled here is simply not used (no effect on results). Returns the
+    names compiled, in order.
     """
+    import numba
     from numba import types
 
     from lpvlane.control.estimator import lane_estimator_fuse
     from lpvlane.control.feedforward import feedforward_command
-    from lpvlane.control.stiffness import stiffness_estimator_step
+    from lpvlane.plant import kernel as PK
+    from lpvlane.road import _kernel as RK
 
-    f8, a1, a2 = types.float64, types.float64[::1], types.float64[:, ::1]
-    todo = ((feedforward_command, (a1, a1) + (f8,) * 5 + (types.int64, a1)),
-            (stiffness_estimator_step, (a1, a1) + (f8,) * 9 + (a1,)),
-            (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)))
+    f8, i8, a1, a2 = types.float64, types.int64, types.float64[::1], types.float64[:, ::1]
+    geo = numba.typeof(road.kernel_data())
+    todo = ((RK.project_hint, (geo,) + (f8,) * 5),
+            (RK.camera_frame, (geo,) + (f8,) * 4 + (a1, a1, types.boolean) + (f8,) * 3
+             + (a1,)),
+            (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)),
+            (feedforward_command, (a1, a1) + (f8,) * 5 + (i8, a1)),
+            (PK.integrate, (a1, f8, f8, i8, f8, i8, a1, a1, a2, a1)))
     done = []
     for fn, sig in todo:
         fn.compile(sig)
