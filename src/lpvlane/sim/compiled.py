@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from lpvlane.control.estimator import LaneStateEstimator
-from lpvlane.control.feedforward import model_steer_lag_s, pack_lpv
+from lpvlane.control.feedforward import model_steer_lag_s, pack_lpv, resolve_reference
 from lpvlane.control.stiffness import StiffnessEstimator, nominal_axle_stiffness
 from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
 from lpvlane.control.speed import SpeedPD, plan_speed
@@ -181,6 +181,9 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     """
     from lpvlane.sim.closed_loop import LOG_COLUMNS, _estimation_meta, assumed_latency_s
 
+    # reference = "design" -> the controller's own (as simulate() does; idempotent), so direct
+    # callers get the same concrete mode as both engines behind simulate()
+    settings = resolve_reference(settings, lateral)
     reason = unsupported_reason(road, lateral, settings)
     if reason is not None:
         raise ParameterError("engine", "compiled", f"a supported configuration ({reason})",
