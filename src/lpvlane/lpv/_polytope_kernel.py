@@ -24,7 +24,8 @@ def _rows_without(nrm: np.ndarray, i: int, sub: np.ndarray, b: np.ndarray, x: np
     r = 0
     for k in range(nrm.shape[0]):
         if k != i:
-            sub[r, :] = nrm[k, :]
+            for j in range(nrm.shape[1]):  # element loops, not slice assignment: numba
+                sub[r, j] = nrm[k, j]     # compiles no shape-check error path (~1-3 s)
             x[r] = b[k]
             r += 1
 
@@ -84,9 +85,11 @@ def tight_log_volume(z: np.ndarray, pts: np.ndarray, m: int) -> float:
         _rows_without(nrm, i, sub, b, x)
         if solve_inplace(sub, x) == 0.0:
             return 1e6
-        verts[i, :] = x
+        for j in range(m):
+            verts[i, j] = x[j]
     for i in range(m):
-        sub[i, :] = verts[i + 1, :] - verts[0, :]
+        for j in range(m):
+            sub[i, j] = verts[i + 1, j] - verts[0, j]
     rhs[:] = 0.0
     vol = abs(solve_inplace(sub, rhs))
     return math.log(vol) if vol > 0 else 1e6
@@ -121,7 +124,9 @@ def corner_screen(l: int, pts_aug: np.ndarray, tol: float) -> tuple[int, int]:
                 mat[i, j] = bits[idx[j], i]
             mat[l, j] = 1.0
         # LU with partial pivoting, kept for the point solves.
-        lu[:, :] = mat
+        for i in range(k):
+            for j in range(k):
+                lu[i, j] = mat[i, j]
         det = lu_factor_inplace(lu, perm, 0.0)
         if abs(det) > 0.5:
             nondeg += 1
