@@ -198,3 +198,54 @@ def test_delay_aware_reduced_robust_meets_compensated_target(setup):
     assert d2.extra["delay_aware"] == {**d2.extra["delay_aware"], "redesigns": 1,
                                        "target_met": False, "input_weight": 2.0}
     assert d2.settings.cost_input_weight == 2.0 and not np.allclose(d2.gains, d.gains)
+
+
+def test_stiffness_product_set_covers_softer_tyres(setup):
+    """The product vertices scale both axle stiffnesses (theta entries 2..5) and nothing else;
+    the model at an interior scale is the convex combination of the endpoint models (what
+    lets two scales certify the interval); gains are tied to the scheduled vertex."""
+    from lpvlane.errors import ParameterError
+    from lpvlane.synthesis.residual import StiffnessProductSet, stiffness_scales
+
+    veh, lpv, theta, red = setup
+    vt = theta[:3]
+    sps = StiffnessProductSet(vt, stiffness_scales(0.8, 1.0))
+    pv = sps.vertices_theta
+    assert pv.shape == (6, 5) and sps.scales == (1.0, 0.8)
+    assert np.allclose(pv[0::2], vt) and np.allclose(pv[1::2, 0], vt[:, 0])
+    assert np.allclose(pv[1::2, 1:], 0.8 * vt[:, 1:])
+    assert list(sps.gain_index) == [0, 0, 1, 1, 2, 2]
+    assert sps.pairs == [(0, 2 * q) for q in range(3)] + [(2, 2), (2, 4), (4, 4)] + [
+        (1, 1), (1, 3), (1, 5), (3, 3), (3, 5), (5, 5)]
+    mid = vt.copy()
+    mid[:, 1:] *= 0.9
+    a_mid = lpv.evaluate(mid)[0]
+    a_end = lpv.evaluate(pv)[0]
+    assert np.allclose(a_mid, 0.5 * (a_end[0::2] + a_end[1::2]))
+    with pytest.raises(ParameterError):
+        StiffnessProductSet(vt, (1.0, 0.3))
+    with pytest.raises(ParameterError, match="robust_stiffness_scale_min"):
+        SynthesisSettings(robust_stiffness_scale_min=1.2)
+
+
+def test_reduced_robust_certified_for_softer_tyres_and_verified(setup):
+    """lpv-reduced-robust holds its LMIs (the file's P, gains) at every vertex with the
+    stiffness scaled by the stated scales; verify rebuilds those models from the vehicle
+    numbers, so a claim of softer tyres than designed for, or a changed gain, fails."""
+    veh, lpv, theta, red = setup
+    s = FAST.replace(robust_stiffness_scale_min=0.8, delay_redesigns=0)
+    d = design("lpv-reduced-robust", red, lpv, s, theta, with_delay_margin=False)
+    data = controller_dict(d, veh, red)
+    ent = data["stiffness_uncertainty"]
+    assert ent["scales"] == [1.0, 0.8] and ent["certified"] and ent["max_eig_phi"] < 0
+    assert verify_controller_json(data).certified
+    nominal = design("lpv-reduced-robust", red, lpv, s.replace(robust_stiffness_scale_min=1.0,
+                                                                delay_redesigns=0),
+                     theta, with_delay_margin=False)
+    ndata = controller_dict(nominal, veh, red)
+    assert "stiffness_uncertainty" not in ndata
+    # the same claim on the nominal design's file: re-checked on rebuilt models, it fails
+    rep = verify_controller_json(dict(ndata, stiffness_uncertainty=ent))
+    assert not rep.certified and any("stiffness product set" in r for r in rep.reasons)
+    # softer tyres need more feedback: the robust gains' heading / offset gains are larger
+    assert np.abs(d.gains[:, 0, 0]).mean() > np.abs(nominal.gains[:, 0, 0]).mean()

@@ -332,14 +332,16 @@ def design_polytopic(lpv: AffineLPV, vertices_theta: np.ndarray, settings: Synth
                      vertices_eta: np.ndarray, polytope_type: str,
                      theta_data: np.ndarray | None = None,
                      kappa_max: float | None = DEFAULT_KAPPA_MAX,
-                     with_alpha_max: bool = True) -> Design:
+                     with_alpha_max: bool = True, solved: dict | None = None) -> Design:
     """Polytopic design; scheduling ``eta = basis' (theta - offset) / scale``.
 
     ``theta_hat = offset + scale * (basis @ eta)``; with ``basis = I`` (lpv-full) this is
-    ``theta`` itself, so ``gamma_required = 0``.
+    ``theta`` itself, so ``gamma_required = 0``. ``solved``: gains, P, ... of a synthesis
+    already done (the dict :func:`synthesize` returns, certified at these vertices) instead
+    of solving here.
     """
     A, B, E = vertex_models(lpv, vertices_theta)
-    res = synthesize(A, B, E, settings, kind, with_alpha_max)
+    res = solved if solved is not None else synthesize(A, B, E, settings, kind, with_alpha_max)
     coords = Membership(polytope_from_vertices(vertices_eta))
     off, sc, us = (np.asarray(offset, float), np.asarray(scale, float),
                    np.asarray(basis, float))
@@ -506,8 +508,8 @@ def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_
     meets the compensated-loop latency target (:func:`meets_compensated_target`)."""
     si = s
     for i in range(s.delay_redesigns + 1):
-        d = _design_paper("lpv-reduced", reduction, lpv, si, theta_data, kappa_max,
-                          with_alpha_max)
+        d = _design_reduced_stiffness(reduction, lpv, si, theta_data, kappa_max,
+                                      with_alpha_max)
         A, B, E = vertex_models(lpv, d.vertices_theta)
         ok = meets_compensated_target(A, B, E, d.gains.reshape(-1, 4), s)
         if ok or i == s.delay_redesigns:
@@ -518,6 +520,42 @@ def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_
                               "input_weight": si.cost_input_weight, "redesigns": i,
                               "target_met": bool(ok)}
     d.extra["feedforward"] = design_feedforward(s)
+    return d
+
+
+def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, kappa_max,
+                              with_alpha_max) -> Design:
+    """The reduced-polytope design whose vertex gains also hold for the plant with the axle
+    stiffnesses scaled by ``[robust_stiffness_scale_min, robust_stiffness_scale_max]``
+    (:class:`lpvlane.synthesis.residual.StiffnessProductSet`: same LMIs, objective, gain
+    bound and common P at every product vertex, gains tied to the scheduled vertex). With
+    ``1, 1`` it is the paper's ``lpv-reduced`` synthesis with these settings."""
+    from lpvlane.synthesis.residual import (StiffnessProductSet, stiffness_scales,
+                                            synthesize_product)
+
+    lo, hi = s.robust_stiffness_scale_min, s.robust_stiffness_scale_max
+    if lo == 1.0 and hi == 1.0:
+        return _design_paper("lpv-reduced", reduction, lpv, s, theta_data, kappa_max,
+                             with_alpha_max)
+    norm = reduction.get("normalization") or {}
+    poly = reduction["polytope"]
+    sps = StiffnessProductSet(np.asarray(poly["vertices_theta"], float),
+                              stiffness_scales(lo, hi))
+    res = synthesize_product(sps, lpv, s, "lpv-reduced-robust", with_alpha_max)
+    A, B, _ = vertex_models(lpv, sps.eta_vertices_theta)
+    product_report = res["report"]
+    res = dict(res, report=certify(A, B, res["gains"], res["P"], res["tau"], s.alpha,
+                                   res["gamma"], state_scale=s.state_scale,
+                                   margin=s.certificate_margin, min_eig_p=s.min_eig_p))
+    d = design_polytopic(lpv, sps.eta_vertices_theta, s, kind="lpv-reduced",
+                         offset=np.asarray(norm.get("offset"), float),
+                         scale=np.asarray(norm.get("scale"), float),
+                         basis=np.asarray(reduction["U_s"]),
+                         vertices_eta=np.asarray(poly["vertices_eta"], float),
+                         polytope_type=str(poly.get("type", "unknown")), theta_data=theta_data,
+                         kappa_max=kappa_max, with_alpha_max=with_alpha_max, solved=res)
+    d.extra["stiffness_set"] = sps
+    d.extra["stiffness_report"] = product_report
     return d
 
 

@@ -188,6 +188,10 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         out["l2_gain"] = extra["l2_gain"]
     if extra.get("feedforward") is not None:  # the design's own feed-forward reference
         out["feedforward"] = extra["feedforward"]
+    sps, srep = extra.get("stiffness_set"), extra.get("stiffness_report")
+    if sps is not None and srep is not None:  # issue #10: stiffness-uncertainty product set
+        out["stiffness_uncertainty"] = dict(sps.to_dict(), max_eig_phi=srep.max_eig_phi,
+                                            certified=srep.certified)
     return out
 
 
@@ -546,6 +550,29 @@ def _feedforward_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
 
 
 register_recheck("feedforward", "feedforward", _feedforward_check)
+
+
+def _stiffness_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The stiffness-uncertainty product set: the Phi conditions at every polytope vertex
+    with the axle stiffnesses scaled by each stored scale (models rebuilt from the vehicle
+    numbers), the file's gains tied to their scheduled vertex, P, tau, alpha, gamma."""
+    from lpvlane.synthesis.residual import StiffnessProductSet, certify_product
+
+    d = ctx.data
+    try:
+        sps = StiffnessProductSet.from_controller(d)
+    except (LpvlaneError, KeyError, TypeError, ValueError) as exc:
+        return [f"stiffness_uncertainty: {exc}"]
+    if sps is None:
+        return ["stiffness_uncertainty: empty entry"]
+    a, b, _ = ctx.models(sps.vertices_theta)
+    r = certify_product(sps, a, b, ctx.gains, ctx.P, float(d["tau"]), float(d["alpha"]),
+                        float(d["gamma"]), state_scale=ctx.state_scale, margin=VERIFY_MARGIN,
+                        min_eig_p=VERIFY_MIN_EIG_P)
+    return [f"stiffness product set: {x}" for x in r.reasons]
+
+
+register_recheck("stiffness uncertainty", "stiffness_uncertainty", _stiffness_check)
 
 
 def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,

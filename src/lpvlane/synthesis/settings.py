@@ -162,6 +162,18 @@ class SynthesisSettings:
         ``"scheduled"``: the largest extra lead [s], [0, 1]; ``"current"``: the lead itself.
         Default 0.1 s (of 0.1 / 0.15 s on ROBUST3's development set; a constant 0.2 s lead,
         ``"current"``, was the best constant).
+    robust_stiffness_scale_min, robust_stiffness_scale_max : float
+        Cornering-stiffness uncertainty of ``lpv-reduced-robust`` (``robust_vertex_set =
+        "reduced"``): every vertex gain must meet the guaranteed-cost LMIs (common P) for the
+        plant with both axle stiffnesses ``s`` times the scheduled (estimated) one, ``s`` in
+        ``[min, max]`` (:class:`lpvlane.synthesis.residual.StiffnessProductSet`; stored in
+        controller.json ``stiffness_uncertainty`` and re-checked by ``lpvlane verify`` on
+        models rebuilt from the vehicle numbers). ``min`` in [0.5, 1], ``max`` in [1, 1.5];
+        ``1, 1`` = the nominal design. Default ``0.85, 1``: the estimator corrects the
+        stiffness only in steady cornering, so the tyres may be softer than scheduled
+        (under-inflation, cold or new-tread tyres, a stiffness the vehicle data overstate);
+        0.85 of 0.8 / 0.85 / 0.9 on ROBUST4's development set (0.8 costs nominal RMS e_y:
+        larger gains; docs/synthesis.md section 13).
     """
 
     alpha: float = 0.5
@@ -196,6 +208,8 @@ class SynthesisSettings:
     delay_redesigns: int = 4
     robust_reference: str = "scheduled"
     robust_reference_lead_s: float = 0.1
+    robust_stiffness_scale_min: float = 0.85
+    robust_stiffness_scale_max: float = 1.0
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -256,6 +270,10 @@ class SynthesisSettings:
         check_choice("robust_reference", self.robust_reference,
                      ("steady", "current", "scheduled"), context=ctx)
         check_range("robust_reference_lead_s", self.robust_reference_lead_s, 0.0, 1.0,
+                    context=ctx)
+        check_range("robust_stiffness_scale_min", self.robust_stiffness_scale_min, 0.5, 1.0,
+                    context=ctx)
+        check_range("robust_stiffness_scale_max", self.robust_stiffness_scale_max, 1.0, 1.5,
                     context=ctx)
 
     def robust(self) -> "SynthesisSettings":
