@@ -234,14 +234,15 @@ def test_reduced_robust_certified_for_softer_tyres_and_verified(setup):
     numbers, so a claim of softer tyres than designed for, or a changed gain, fails."""
     veh, lpv, theta, red = setup
     s = FAST.replace(robust_stiffness_scale_min=0.8, delay_redesigns=0)
-    d = design("lpv-reduced-robust", red, lpv, s, theta, with_delay_margin=False)
+    d = design("lpv-reduced-robust", red, lpv, s, theta, with_alpha_max=False,
+               with_delay_margin=False)
     data = controller_dict(d, veh, red)
     ent = data["stiffness_uncertainty"]
     assert ent["scales"] == [1.0, 0.8] and ent["certified"] and ent["max_eig_phi"] < 0
     assert verify_controller_json(data).certified
     nominal = design("lpv-reduced-robust", red, lpv, s.replace(robust_stiffness_scale_min=1.0,
                                                                 delay_redesigns=0),
-                     theta, with_delay_margin=False)
+                     theta, with_alpha_max=False, with_delay_margin=False)
     ndata = controller_dict(nominal, veh, red)
     assert "stiffness_uncertainty" not in ndata
     # the same claim on the nominal design's file: re-checked on rebuilt models, it fails
