@@ -26,10 +26,12 @@ def test_first_alone_order_and_identical_result():
     log: list = []
     with _Recorder(log) as pool:
         got = collect(TWO, pool=pool, first_alone=True,
-                      beside_first=lambda: log.append(("ran", None)))
-    # road 0 alone with the side job beside it, road 1 only after road 0's result
+                      beside_first=lambda: log.append(("ran", None)),
+                      meanwhile=lambda: log.append(("here", None)))
+    # road 0 alone with the side job beside it and the parent's job, road 1 only after road
+    # 0's result
     assert log[:2] == [("road", 0), ("side", None)] and log[-1] == ("road", 1)
-    assert ("ran", None) in log
+    assert ("ran", None) in log and log.index(("here", None)) < log.index(("road", 1))
     ref = collect(TWO)
     np.testing.assert_array_equal(got["theta"], ref["theta"])
     np.testing.assert_array_equal(got["run_id"], ref["run_id"])

@@ -129,8 +129,8 @@ def _collect_road(i: int, st: CollectSettings, veh: VehicleParams, tyr: TyrePara
 def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParams | None = None,
             tyre: TyreParams | None = None, loop: ClosedLoopSettings | None = None,
             progress: Progress | None = None, workers: int = 1, pool=None,
-            first_alone: bool = False, beside_first: Callable[[], object] | None = None
-            ) -> dict:
+            first_alone: bool = False, beside_first: Callable[[], object] | None = None,
+            meanwhile: Callable[[], object] | None = None) -> dict:
     """Run the collection and return the arrays and metadata (not yet written).
 
     ``workers > 1`` simulates roads in parallel processes; the result is identical to the
@@ -143,7 +143,7 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
     and the other workers load it from the cache instead of compiling it too, at the same time.
     ``beside_first`` (a picklable callable) is submitted right after the first road, so another
     worker runs it meanwhile (e.g. compiling kernels into numba's cache); collect waits for it
-    and lets its errors through.
+    and lets its errors through. ``meanwhile()`` runs in this process once those are submitted.
     """
     st = settings
     veh = vehicle or load_vehicle()
@@ -165,6 +165,8 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
 
             futures = submit(jobs[:1] if first_alone else jobs)
             side = None if beside_first is None else ex.submit(beside_first)
+            if meanwhile is not None:
+                meanwhile()
             parts = []
             for i in jobs:
                 if i == len(futures):  # first_alone: the first road is done
@@ -174,8 +176,9 @@ def collect(settings: CollectSettings = CollectSettings(), vehicle: VehicleParam
             if side is not None:
                 side.result()
     else:
-        if beside_first is not None:
-            beside_first()
+        for job in (beside_first, meanwhile):
+            if job is not None:
+                job()
         parts = []
         for i in jobs:
             parts.append(_collect_road(i, st, veh, tyr, loop))

@@ -293,7 +293,7 @@ def _reproduce_into(settings: ReproduceSettings, out: Path, prog: Progress,
 def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging.Logger,
             early: Callable[[Path, dict, tuple], object] | None = None) -> dict:
     from lpvlane.experiments.reduce import run_reduce
-    from lpvlane.sim.compiled import loop_kernel_cached
+    from lpvlane.sim.compiled import loop_kernel_cached, warm_loop_callees
 
     t_start = time.perf_counter()
     st = settings
@@ -320,12 +320,14 @@ def _stages(settings: ReproduceSettings, out: Path, prog: Progress, log: logging
         with prog.stage("collect") as info:
             # A first run (empty numba cache): one worker compiles the closed loop on the first
             # road (the others load it afterwards instead of compiling it too) while the other
-            # compiles part of the loop's kernels and then the reduce stage's into the cache.
+            # worker and this process compile parts of the loop's kernels (and the worker then
+            # the reduce stage's) into the cache.
             cold = pool is not None and not loop_kernel_cached()
             data = collect(st.collect, veh, tyre, st.loop, prog, workers=st.workers, pool=pool,
                            first_alone=cold, beside_first=functools.partial(
                                _first_run_kernels, st.reduce.m, st.reduce.polytope,
-                               st.reduce.normalization) if cold else None)
+                               st.reduce.normalization) if cold else None,
+                           meanwhile=(lambda: warm_loop_callees(road, "main")) if cold else None)
             theta_path = out / "theta.npz"
             write_theta(theta_path, data)
         timings["collect_s"] = info["wall_s"]

@@ -51,42 +51,75 @@ def loop_kernel_cached() -> bool:
         return True
 
 
-def warm_loop_callees(road: Road) -> list[str]:
+#: The ``run_loop`` callees :func:`warm_loop_callees` compiles, by part: ``"side"`` (a worker
+#: beside the first collection road: projection, camera frame, lane-state estimator,
+#: feed-forward) and ``"main"`` (the parent process meanwhile: stiffness estimator and the
+#: simplex/box membership kernels, which ``run_loop`` reaches first after the estimator, then
+#: the plant integrator once the first road's process has put the plant's ``rhs`` into the
+#: cache).
+WARM_PARTS: tuple[str, ...] = ("side", "main")
+
+
+def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> list[str]:
     """Compile (into numba's cache) kernels ``run_loop`` calls, with the argument types it
-    calls them with: projection, camera frame, lane-state estimator, feed-forward and the plant
-    integrator (~10-13 s CPU of the ~25 s a first ``run_loop`` compile takes).
+    calls them with (``part``: see :data:`WARM_PARTS`; ~9-11 s CPU for ``"side"``, ~3-4 s for
+    ``"main"`` of the ~25 s a first ``run_loop`` compile takes; ``"main"`` waits up to
+    ``wait_s`` for the plant's ``rhs`` in the cache before the integrator).
 
     For a first run: another process compiles ``run_loop`` at the same time (the first road of
     the collection). Its own setup compiles the tyre and plant readout kernels first (~8 s),
-    so these are in the cache by the time its type inference reaches them (the stiffness
-    estimator in between it compiles itself), and the plant integrator (which needs the tyre
-    kernel that process compiled) comes last. The types mirror the calls in
-    ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as :func:`simulate_compiled` passes
-    them, scalars float64, ints int64, ``road.kernel_data()`` for the road); if a call there
-    changes, the kernel compiled here is simply not used (no effect on results). Returns the
-    names compiled, in order.
+    so these are in the cache by the time its type inference reaches them. The types mirror
+    the calls in ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as
+    :func:`simulate_compiled` passes them, scalars float64, ints int64, ``road.kernel_data()``
+    for the road); if a call there changes, the kernel compiled here is simply not used (no
+    effect on results). Returns the names compiled, in order.
     """
     import numba
     from numba import types
 
     from lpvlane.control.estimator import lane_estimator_fuse
     from lpvlane.control.feedforward import feedforward_command
+    from lpvlane.control.stiffness import stiffness_estimator_step
+    from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
     from lpvlane.plant import kernel as PK
     from lpvlane.road import _kernel as RK
+    from lpvlane.validation import check_choice
 
+    check_choice("part", part, WARM_PARTS, context="warm_loop_callees")
     f8, i8, a1, a2 = types.float64, types.int64, types.float64[::1], types.float64[:, ::1]
     geo = numba.typeof(road.kernel_data())
-    todo = ((RK.project_hint, (geo,) + (f8,) * 5),
-            (RK.camera_frame, (geo,) + (f8,) * 4 + (a1, a1, types.boolean) + (f8,) * 3
-             + (a1,)),
-            (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)),
-            (feedforward_command, (a1, a1) + (f8,) * 5 + (i8, a1)),
-            (PK.integrate, (a1, f8, f8, i8, f8, i8, a1, a1, a2, a1)))
+    todo = {"side": ((RK.project_hint, (geo,) + (f8,) * 5),
+                     (RK.camera_frame, (geo,) + (f8,) * 4 + (a1, a1, types.boolean)
+                      + (f8,) * 3 + (a1,)),
+                     (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)),
+                     (feedforward_command, (a1, a1) + (f8,) * 5 + (i8, a1))),
+            "main": ((stiffness_estimator_step, (a1, a1) + (f8,) * 9 + (a1,)),
+                     (_simplex_kernel, (a2, types.float64[:, :, ::1], a2, a1, f8, a1)),
+                     (_box_kernel, (a1, a1, types.int64[:, ::1], a1, f8, a1)),
+                     (PK.integrate, (a1, f8, f8, i8, f8, i8, a1, a1, a2, a1)))}[part]
     done = []
     for fn, sig in todo:
+        if fn is PK.integrate:
+            _wait_for_cache(PK.rhs, wait_s)
         fn.compile(sig)
         done.append(fn.py_func.__name__)
     return done
+
+
+def _wait_for_cache(dispatcher, wait_s: float) -> None:
+    """Wait until numba's cache index of ``dispatcher`` lists a compiled version (another
+    process compiles it), at most ``wait_s`` seconds: compiling on top of it (``integrate``
+    needs ``rhs`` and the tyre kernel) would repeat that process's work."""
+    import time as _time
+
+    t_end = _time.monotonic() + wait_s
+    while _time.monotonic() < t_end:
+        try:
+            if dispatcher._cache._cache_file._load_index():
+                return
+        except Exception:  # noqa: BLE001 - another numba version: do not wait
+            return
+        _time.sleep(0.2)
 
 
 def _membership_of(scheduler) -> Membership | None | str:
