@@ -30,7 +30,8 @@ def test_first_alone_order_and_identical_result():
                       meanwhile=lambda: log.append(("here", None)))
     # road 0 alone with the side job beside it and the parent's job, road 1 only after road
     # 0's result
-    assert log[:2] == [("road", 0), ("side", None)] and log[-1] == ("road", 1)
+    assert log[:2] == [("road", 0), ("side", None)]
+    assert [e for e in log if e[0] == "road"] == [("road", 0), ("road", 1)]
     assert ("ran", None) in log and log.index(("here", None)) < log.index(("road", 1))
     ref = collect(TWO)
     np.testing.assert_array_equal(got["theta"], ref["theta"])
