@@ -7,7 +7,7 @@ Usage::
 
 For every run ``OUT/runs/<scenario>__<controller>.parquet`` and its controller
 ``OUT/designs/<design>-<hash>.json`` (matched by design kind and design vehicle) it calls
-:func:`lpvlane.synthesis.residual.run_invariant_check`: the tightest stored invariant ellipsoid
+:func:`lpvlane.synthesis.certified.run_invariant_check`: the tightest stored invariant ellipsoid
 whose parameter and disturbance sets contain the whole run (and its first state), and the run's
 |e_y|, |e_yL| and |steer| maxima against it. Prints the tally (runs inside the certified set,
 bound exceeded among them, the largest simulated/bound ratio, why the others are outside) and,
@@ -30,7 +30,7 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     import pandas as pd
 
-    from lpvlane.synthesis.residual import run_invariant_check
+    from lpvlane.synthesis.certified import run_invariant_check
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path, help="suite output folder (evaluated with --save-runs)")

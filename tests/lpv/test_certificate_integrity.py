@@ -13,7 +13,8 @@ from lpvlane.errors import CertificateError, ConfigError, InfeasibleError, Param
 from lpvlane.lpv.reduction import build_reduction, check_theta_data
 from lpvlane.synthesis import SynthesisSettings
 from lpvlane.synthesis.export import (controller_dict, load_controller, verify_controller_json)
-from lpvlane.synthesis.residual import coverage_of, design_certified
+from lpvlane.synthesis.certified import design_certified
+from lpvlane.synthesis.residual import coverage_of
 from lpvlane.vehicle import lane_keeping_lpv, load_vehicle, theta_from
 
 

@@ -301,7 +301,7 @@ def test_no_admissible_model_pushes_out_of_the_boundary(phys):
 def test_run_check_picks_the_set_and_flags_exceedance(phys):
     import pandas as pd
 
-    from lpvlane.synthesis.residual import run_invariant_check
+    from lpvlane.synthesis.certified import run_invariant_check
 
     data = _phys_file(phys)
     n = 50

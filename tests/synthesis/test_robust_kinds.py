@@ -205,7 +205,7 @@ def test_stiffness_product_set_covers_softer_tyres(setup):
     the model at an interior scale is the convex combination of the endpoint models (what
     lets two scales certify the interval); gains are tied to the scheduled vertex."""
     from lpvlane.errors import ParameterError
-    from lpvlane.synthesis.residual import StiffnessProductSet, stiffness_scales
+    from lpvlane.synthesis.stiffness_set import StiffnessProductSet, stiffness_scales
 
     veh, lpv, theta, red = setup
     vt = theta[:3]

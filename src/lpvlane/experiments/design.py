@@ -132,7 +132,7 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     # Residual-aware certificate, certified coverage and the bounded invariant set (#11);
     # the disturbance set uses the roll-limited a_y of the default speed control.
     from lpvlane.control.speed import SpeedPlanSettings
-    from lpvlane.synthesis.residual import design_certified, roll_limited_ay
+    from lpvlane.synthesis.certified import design_certified, roll_limited_ay
 
     d = design_certified(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max,
                          roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad))

@@ -214,7 +214,7 @@ def _run(run_name, design_name, speed_control, loop_changes, designs, out, veh, 
         return
     res.to_parquet(out / "runs" / f"{run_name}.parquet")
     sims[run_name] = res
-    from lpvlane.synthesis.residual import run_invariant_check
+    from lpvlane.synthesis.certified import run_invariant_check
 
     cpath = out / "controllers" / f"{design_name}.json"
     m = results_runs[run_name] = run_metrics(res, controller=cpath)  # + certified coverage

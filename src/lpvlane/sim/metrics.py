@@ -65,7 +65,7 @@ def run_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3, controller=None) 
 
     With ``controller`` (controller.json path or mapping) also the certified coverage
     (``coverage``, ``left_certified_set``, ``certified_set``:
-    :func:`lpvlane.synthesis.residual.run_coverage`).
+    :func:`lpvlane.synthesis.certified.run_coverage`).
 
     The curve is where the road curvature magnitude exceeds ``curve_kappa_1pm`` (clothoids
     included); the steady curve is :func:`steady_curve_mask` (arcs, 3 s after their start).
@@ -113,6 +113,6 @@ def run_metrics(res: SimResult, curve_kappa_1pm: float = 1e-3, controller=None) 
 
 
 def _coverage(controller, res: SimResult) -> dict:
-    from lpvlane.synthesis.residual import run_coverage  # CERT (#11): certified coverage
+    from lpvlane.synthesis.certified import run_coverage  # CERT (#11): certified coverage
 
     return run_coverage(controller, res)

@@ -527,11 +527,11 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
                               with_alpha_max) -> Design:
     """The reduced-polytope design whose vertex gains also hold for the plant with the axle
     stiffnesses scaled by ``[robust_stiffness_scale_min, robust_stiffness_scale_max]``
-    (:class:`lpvlane.synthesis.residual.StiffnessProductSet`: same LMIs, objective, gain
+    (:class:`lpvlane.synthesis.stiffness_set.StiffnessProductSet`: same LMIs, objective, gain
     bound and common P at every product vertex, gains tied to the scheduled vertex). With
     ``1, 1`` it is the paper's ``lpv-reduced`` synthesis with these settings."""
-    from lpvlane.synthesis.residual import (StiffnessProductSet, stiffness_scales,
-                                            synthesize_product)
+    from lpvlane.synthesis.residual import synthesize_product
+    from lpvlane.synthesis.stiffness_set import StiffnessProductSet, stiffness_scales
 
     lo, hi = s.robust_stiffness_scale_min, s.robust_stiffness_scale_max
     if lo == 1.0 and hi == 1.0:

@@ -556,7 +556,8 @@ def _stiffness_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
     """The stiffness-uncertainty product set: the Phi conditions at every polytope vertex
     with the axle stiffnesses scaled by each stored scale (models rebuilt from the vehicle
     numbers), the file's gains tied to their scheduled vertex, P, tau, alpha, gamma."""
-    from lpvlane.synthesis.residual import StiffnessProductSet, certify_product
+    from lpvlane.synthesis.residual import certify_product
+    from lpvlane.synthesis.stiffness_set import StiffnessProductSet
 
     d = ctx.data
     try:

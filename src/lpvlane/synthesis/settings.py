@@ -166,7 +166,7 @@ class SynthesisSettings:
         Cornering-stiffness uncertainty of ``lpv-reduced-robust`` (``robust_vertex_set =
         "reduced"``): every vertex gain must meet the guaranteed-cost LMIs (common P) for the
         plant with both axle stiffnesses ``s`` times the scheduled (estimated) one, ``s`` in
-        ``[min, max]`` (:class:`lpvlane.synthesis.residual.StiffnessProductSet`; stored in
+        ``[min, max]`` (:class:`lpvlane.synthesis.stiffness_set.StiffnessProductSet`; stored in
         controller.json ``stiffness_uncertainty`` and re-checked by ``lpvlane verify`` on
         models rebuilt from the vehicle numbers). ``min`` in [0.5, 1], ``max`` in [1, 1.5];
         ``1, 1`` = the nominal design. Default ``0.85, 1``: the estimator corrects the
