@@ -223,8 +223,32 @@ def residual_box(theta: np.ndarray, normalization: Normalization, U_perp: np.nda
     return ResidualBox(up, lo - pad, hi + pad, lo, hi, margin_rel)
 
 
+class TiedProductVertices:
+    """Vertex bookkeeping of a product of the P scheduled (eta) vertices with J corners of an
+    uncertainty set (``n_eta``, ``n_zeta`` from the subclass): vertex ``i = p J + j`` takes
+    the gain of eta vertex ``p`` and the pairwise relaxation is needed within a corner only."""
+
+    @property
+    def n_vertices(self) -> int:
+        return self.n_eta * self.n_zeta
+
+    @property
+    def gain_index(self) -> np.ndarray:
+        """(P*J,) eta vertex of every product vertex: its gain."""
+        return np.repeat(np.arange(self.n_eta), self.n_zeta)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        """LMI pairs (i, i') with i = p J + j, i' = q J + j, p <= q: one condition each."""
+        return tied_pairs(self.n_eta, self.n_zeta)
+
+    @property
+    def lmi_count(self) -> int:
+        return len(self.pairs)
+
+
 @dataclass(frozen=True)
-class ProductSet:
+class ProductSet(TiedProductVertices):
     """The product of the eta polytope and the residual box, mapped back to theta.
 
     Vertex ``i = p * J + j`` (p: eta vertex, j: box corner, J = 2^(l-m)) is
@@ -268,27 +292,9 @@ class ProductSet:
         return self.residual.n_corners
 
     @property
-    def n_vertices(self) -> int:
-        return self.n_eta * self.n_zeta
-
-    @property
-    def gain_index(self) -> np.ndarray:
-        """(P*J,) eta vertex of every product vertex: its gain."""
-        return np.repeat(np.arange(self.n_eta), self.n_zeta)
-
-    @property
     def zeta_index(self) -> np.ndarray:
         """(P*J,) residual box corner of every product vertex."""
         return np.tile(np.arange(self.n_zeta), self.n_eta)
-
-    @property
-    def pairs(self) -> list[tuple[int, int]]:
-        """LMI pairs (i, i') with i = p J + j, i' = q J + j, p <= q: one condition each."""
-        return tied_pairs(self.n_eta, self.n_zeta)
-
-    @property
-    def lmi_count(self) -> int:
-        return len(self.pairs)
 
     # ------------------------------------------------------------------ geometry
     @property

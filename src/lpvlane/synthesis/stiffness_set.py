@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpvlane.errors import ParameterError
-from lpvlane.synthesis.residual import tied_pairs
+from lpvlane.synthesis.residual import TiedProductVertices
 from lpvlane.validation import check_range
 
 
@@ -25,7 +25,7 @@ def scale_stiffness(theta: np.ndarray, scale: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class StiffnessProductSet:
+class StiffnessProductSet(TiedProductVertices):
     """Scheduled vertices x true cornering-stiffness scales (the tyres may differ from the
     stiffness the controller is scheduled on).
 
@@ -36,9 +36,11 @@ class StiffnessProductSet:
     linear in ``s``, so the true model is the convex combination of the models at
     ``scale_stiffness(theta_p, s_j)`` with the endpoint scales; closed with the gain of the
     SCHEDULED point, vertex ``i = p J + j`` takes gain ``p`` (:attr:`gain_index`) and the
-    pairwise relaxation is needed within each scale only (:attr:`pairs`, as for
-    :class:`ProductSet`). Duck-types the attributes :func:`synthesize_product` and
-    :func:`certify_product` use.
+    pairwise relaxation is needed within each scale only (:attr:`pairs`; the bookkeeping of
+    :class:`~lpvlane.synthesis.residual.TiedProductVertices`, shared with the residual
+    :class:`~lpvlane.synthesis.residual.ProductSet`). Has the attributes
+    :func:`~lpvlane.synthesis.residual.synthesize_product` and
+    :func:`~lpvlane.synthesis.residual.certify_product` use.
     """
 
     eta_vertices_theta: np.ndarray
@@ -64,22 +66,6 @@ class StiffnessProductSet:
     def n_zeta(self) -> int:
         """J, the number of stiffness scales."""
         return len(self.scales)
-
-    @property
-    def n_vertices(self) -> int:
-        return self.n_eta * self.n_zeta
-
-    @property
-    def gain_index(self) -> np.ndarray:
-        return np.repeat(np.arange(self.n_eta), self.n_zeta)
-
-    @property
-    def pairs(self) -> list[tuple[int, int]]:
-        return tied_pairs(self.n_eta, self.n_zeta)
-
-    @property
-    def lmi_count(self) -> int:
-        return len(self.pairs)
 
     @property
     def vertices_theta(self) -> np.ndarray:
