@@ -132,20 +132,26 @@ def test_external_scheduler_lost_worker_same_rows(first, suite_file, tmp_path, d
 
 def test_resume_after_sigkill(first, suite_file, tmp_path, dask_cluster):
     addr = dask_cluster[0]
-    out = _with_designs(first, tmp_path / "c")
-    cmd = [str(BIN / "lpvlane"), "evaluate", str(suite_file), "--out", str(out), "--scheduler",
-           addr, "--no-progress"]
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
-    try:
-        t0 = time.time()
-        while time.time() - t0 < 60 and not list((out / "rows").glob("*.parquet")):
-            time.sleep(0.05)
-    finally:
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait(10)
-    partial = len(list((out / "rows").glob("*.parquet")))
-    assert 1 <= partial < 6, partial
+    # Kill the command as soon as its first row is on disk. A run takes ~0.1 s, so on a fast
+    # machine all six can land before the kill: then try again in a fresh folder (the test
+    # needs a partial folder; at most three attempts).
+    for attempt in range(3):
+        out = _with_designs(first, tmp_path / f"c{attempt}")
+        cmd = [str(BIN / "lpvlane"), "evaluate", str(suite_file), "--out", str(out),
+               "--scheduler", addr, "--no-progress"]
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+        try:
+            t0 = time.time()
+            while time.time() - t0 < 60 and not list((out / "rows").glob("*.parquet")):
+                time.sleep(0.005)
+        finally:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(10)
+        partial = len(list((out / "rows").glob("*.parquet")))
+        if 1 <= partial < 6:
+            break
+    assert 1 <= partial < 6, f"{partial} rows before the kill in each of 3 attempts"
     summary = evaluate(suite_file, out, scheduler=addr, progress=False)
     assert summary["this_invocation"]["runs_skipped_as_done"] == partial
     pd.testing.assert_frame_equal(_rows(out), _rows(first))
