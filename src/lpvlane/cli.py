@@ -205,7 +205,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the experiment (experiments layer), then build the report from its artefacts."""
     from pathlib import Path
 
-    from lpvlane.experiments.common import Progress
     from lpvlane.experiments.config import load_settings, paper_settings, quick
     from lpvlane.experiments.reproduce import reproduce
     from lpvlane.report.build import build_report, draw_figures

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from lpvlane.atomic import atomic_write_json
 from lpvlane.control.lateral import lateral_controller
-from lpvlane.errors import ConfigError, InfeasibleError, SimulationError
+from lpvlane.errors import InfeasibleError, SimulationError
 from lpvlane.experiments.config import load_settings, paper_settings
 from lpvlane.road.presets import get_road
 from lpvlane.sim.closed_loop import simulate
@@ -48,7 +48,6 @@ def run_campaign(reproduce_dir: str | Path, variants: tuple[dict, ...] = DEFAULT
     ``progress`` (optional callable taking a str) is told after every variant.
     """
     from lpvlane.experiments.design import run_design
-    from lpvlane.synthesis import SynthesisSettings
 
     from lpvlane.outdir import require_complete
 

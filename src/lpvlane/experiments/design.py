@@ -16,7 +16,6 @@ from lpvlane.lpv.io import (DESIGN_REQUIRED, read_reduction_dict, read_theta_npz
                             resolve_data_file)
 from lpvlane.outdir import check_output_file
 from lpvlane.synthesis import Design, SynthesisSettings, controller_dict, write_controller_json
-from lpvlane.synthesis import design as _design
 from lpvlane.synthesis.design import DEFAULT_KAPPA_MAX
 from lpvlane.validation import from_mapping, read_toml
 from lpvlane.vehicle import VehicleParams, lane_keeping_lpv, load_vehicle
