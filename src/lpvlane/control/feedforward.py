@@ -360,6 +360,25 @@ def curvature_and_rate(c0: float, c1: float, c2: float, c3: float, x_m: float,
 
 
 @numba.njit(cache=True)
+def equilibrium_slope(coef: np.ndarray, theta: np.ndarray, lookahead_m: float,
+                      kappa_1pm: float, m: np.ndarray, dx: np.ndarray) -> bool:
+    """``d [x_ss; delta_ss] / d kappa`` at ``kappa_1pm`` into ``dx`` (n + 1,) and the
+    equilibrium matrix ``M = [[A, B], [C, 0]]``, ``C = [1, 0, -L, 0]``, into ``m`` (a zero
+    (n + 1, n + 1) array; left unfactored). The equilibrium is linear in kappa except for the
+    exact chord term, whose slope is :func:`chord_slope` (``L^2 / 2`` at ``kappa = 0``: the
+    equilibrium per unit curvature). False if ``M`` is singular."""
+    n = LPV_N
+    e = np.zeros((n, 2))
+    _model_at(coef, theta, m, e)
+    m[n, 0] = 1.0
+    m[n, 2] = -lookahead_m
+    for i in range(n):
+        dx[i] = -(e[i, 0] * theta[0] - e[i, 1] * lookahead_m)
+    dx[n] = -chord_slope(lookahead_m, kappa_1pm)
+    return solve_inplace(m.copy(), dx, 1e-12) != 0.0
+
+
+@numba.njit(cache=True)
 def feedforward_inverse(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
                         dkappa_1pmps: float, lookahead_m: float, steer_lag_s: float,
                         out: np.ndarray) -> bool:
@@ -376,18 +395,9 @@ def feedforward_inverse(coef: np.ndarray, theta: np.ndarray, kappa_1pm: float,
     ``delta_ff = D0 kappa + (D1 + tau D0) kappa'``.
     """
     n = LPV_N
-    # d [x_ss; delta_ss] / d kappa at kappa: the equilibrium with the chord's slope (the
-    # equilibrium is linear in kappa except for the exact chord term)
     m = np.zeros((n + 1, n + 1))
-    e = np.zeros((n, 2))
-    _model_at(coef, theta, m, e)
-    m[n, 0] = 1.0
-    m[n, 2] = -lookahead_m
     dx = np.zeros(n + 1)
-    for i in range(n):
-        dx[i] = -(e[i, 0] * theta[0] - e[i, 1] * lookahead_m)
-    dx[n] = -chord_slope(lookahead_m, kappa_1pm)
-    if solve_inplace(m.copy(), dx, 1e-12) == 0.0:
+    if not equilibrium_slope(coef, theta, lookahead_m, kappa_1pm, m, dx):
         for i in range(n + 1):
             out[i] = 0.0
         return False
@@ -424,15 +434,8 @@ def feedforward_share(coef: np.ndarray, theta: np.ndarray, xi: np.ndarray, gains
     ``"steady"`` command vanishes. NaN if the equilibrium is singular or ``d1 = 0``."""
     n = LPV_N
     m = np.zeros((n + 1, n + 1))
-    e = np.zeros((n, 2))
-    _model_at(coef, theta, m, e)
     rhs = np.zeros(n + 1)
-    for i in range(n):
-        rhs[i] = -(e[i, 0] * theta[0] - e[i, 1] * lookahead_m)
-    m[n, 0] = 1.0
-    m[n, 2] = -lookahead_m
-    rhs[n] = -0.5 * lookahead_m * lookahead_m
-    if solve_inplace(m, rhs, 1e-12) == 0.0 or rhs[n] == 0.0:
+    if not equilibrium_slope(coef, theta, lookahead_m, 0.0, m, rhs) or rhs[n] == 0.0:
         return math.nan
     kx = 0.0
     for i in range(n):
