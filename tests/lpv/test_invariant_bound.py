@@ -57,6 +57,39 @@ def test_disturbance_set_contains_the_curve(case):
         assert res.status == 0
 
 
+def _phys_loop(phys, v: float, lam: float):
+    """Closed loop ``A + B K(theta)`` with the online (affine) gain and ``B_phi`` at speed v on
+    the stiffness segment lam in [0, 1] inside the physical set."""
+    from lpvlane.synthesis.invariant import affine_gains
+
+    th = theta_from(v, lam * 70e3 + (1 - lam) * 74e3, lam * 61e3 + (1 - lam) * 57e3)
+    a, b, e = phys["lpv"].evaluate(th)
+    k = affine_gains(phys["gains"], th[None], *phys["sched"])[0]
+    return a + b @ k, e
+
+
+def _walk_inside(pz, rng, n_segments: int, segment, dt: float = 0.01) -> float:
+    """RK4 along 8 random paths, each starting on the ellipsoid's boundary and made of
+    ``n_segments`` pieces of 5-59 steps; ``segment(rng)`` draws a piece and returns its
+    right-hand side ``f(z)``. Asserts every state stays in ``{z' Pz z <= 1}``; returns the
+    largest |e_y| met."""
+    e_max = 0.0
+    for _ in range(8):
+        z = rng.standard_normal(4)
+        z /= np.sqrt(z @ pz @ z)                      # start on the boundary
+        for _seg in range(n_segments):
+            f = segment(rng)
+            for _step in range(int(rng.integers(5, 60))):
+                k1 = f(z)
+                k2 = f(z + 0.5 * dt * k1)
+                k3 = f(z + 0.5 * dt * k2)
+                k4 = f(z + dt * k3)
+                z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                assert z @ pz @ z <= 1.0 + 1e-6
+                e_max = max(e_max, abs(z[0]))
+    return e_max
+
+
 def test_brute_force_trajectories_never_leave(case):
     A, B, K, inv, lk = case["A"], case["B"], case["K"], case["inv"], case["lk"]
     t = lookahead_transform(lk)
@@ -64,7 +97,6 @@ def test_brute_force_trajectories_never_leave(case):
     c = 0.5 * lk**2
     pz = inv.Pz
     rng = np.random.default_rng(7)
-    e_max = 0.0
 
     def rhs(z, xi, v, kappa):
         a = xi[0] * A[0] + xi[1] * A[1]
@@ -74,23 +106,14 @@ def test_brute_force_trajectories_never_leave(case):
         w = case["e_of"](v) @ np.array([v * kappa, -lk * kappa])
         return t @ acl @ ti @ z + t @ (w - c * acl[:, 0] * kappa)
 
-    dt = 0.01
-    for _ in range(8):
-        z = rng.standard_normal(4)
-        z /= np.sqrt(z @ pz @ z)                      # start on the boundary
-        for _seg in range(20):
-            xi = rng.dirichlet([0.3, 0.3])
-            v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
-            kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2) * rng.choice(
-                [1.0, rng.uniform()])
-            for _step in range(int(rng.integers(5, 60))):
-                k1 = rhs(z, xi, v, kap)
-                k2 = rhs(z + 0.5 * dt * k1, xi, v, kap)
-                k3 = rhs(z + 0.5 * dt * k2, xi, v, kap)
-                k4 = rhs(z + dt * k3, xi, v, kap)
-                z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-                assert z @ pz @ z <= 1.0 + 1e-6
-                e_max = max(e_max, abs(z[0]))
+    def segment(rng):
+        xi = rng.dirichlet([0.3, 0.3])
+        v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
+        kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2) * rng.choice(
+            [1.0, rng.uniform()])
+        return lambda z: rhs(z, xi, v, kap)
+
+    e_max = _walk_inside(pz, rng, 20, segment)
     assert e_max <= inv.e_y_max_m * (1.0 + 1e-6)
 
 
@@ -163,36 +186,23 @@ def test_physical_vertices_contain_every_physical_theta(phys):
 def test_brute_force_physical_paths_never_leave(phys):
     """True physics along random paths of (V, 2Cf, 2Cr) in the set with the online gain
     K(eta(theta)) and piecewise constant curvature in the disturbance set."""
-    from lpvlane.synthesis.invariant import affine_gains
-
-    lpv, inv, lk = phys["lpv"], phys["inv"], phys["lk"]
+    inv, lk = phys["inv"], phys["lk"]
     t = lookahead_transform(lk)
     ti = np.linalg.inv(t)
     c = 0.5 * lk**2
     pz = inv.Pz
     rng = np.random.default_rng(11)
-    e_max = 0.0
-    dt = 0.01
-    for _ in range(8):
-        z = rng.standard_normal(4)
-        z /= np.sqrt(z @ pz @ z)
-        for _seg in range(25):
-            v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
-            lam = rng.choice([0.0, 1.0, rng.uniform()])
-            th = theta_from(v, lam * 70e3 + (1 - lam) * 74e3, lam * 61e3 + (1 - lam) * 57e3)
-            a, b, e = lpv.evaluate(th)
-            k = affine_gains(phys["gains"], th[None], *phys["sched"])[0]
-            acl = t @ (a + b @ k) @ ti
-            kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2)
-            g = t @ (e @ np.array([v, -lk]) - c * (a + b @ k)[:, 0]) * kap
-            for _step in range(int(rng.integers(5, 60))):
-                k1 = acl @ z + g
-                k2 = acl @ (z + 0.5 * dt * k1) + g
-                k3 = acl @ (z + 0.5 * dt * k2) + g
-                k4 = acl @ (z + dt * k3) + g
-                z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-                assert z @ pz @ z <= 1.0 + 1e-6
-                e_max = max(e_max, abs(z[0]))
+
+    def segment(rng):
+        v = rng.choice([V_RANGE[0], V_RANGE[1], rng.uniform(*V_RANGE)])
+        lam = rng.choice([0.0, 1.0, rng.uniform()])
+        cl, e = _phys_loop(phys, v, lam)
+        acl = t @ cl @ ti
+        kap = rng.choice([-1.0, 1.0]) * min(KAPPA_MAX, AY_MAX / v**2)
+        g = t @ (e @ np.array([v, -lk]) - c * cl[:, 0]) * kap
+        return lambda z: acl @ z + g
+
+    e_max = _walk_inside(pz, rng, 25, segment)
     assert e_max <= inv.e_y_max_m * (1.0 + 1e-6)
 
 
@@ -240,19 +250,14 @@ def test_recheck_of_the_physical_invariant_rejects_tampering(phys):
 def test_every_equilibrium_inside_and_the_bound_is_tight(phys):
     """Steady cornering at any admissible (theta, kappa) is an equilibrium, so it lies in the
     invariant set; the worst one comes within 25 % of the e_y bound (the set is not loose)."""
-    from lpvlane.synthesis.invariant import affine_gains
-
-    lpv, inv, lk = phys["lpv"], phys["inv"], phys["lk"]
+    inv, lk = phys["inv"], phys["lk"]
     t = lookahead_transform(lk)
     ti = np.linalg.inv(t)
     c = 0.5 * lk**2
     worst_level, worst_ey = 0.0, 0.0
     for v in np.linspace(*V_RANGE, 13):
         for lam in (0.0, 0.5, 1.0):
-            th = theta_from(v, lam * 70e3 + (1 - lam) * 74e3, lam * 61e3 + (1 - lam) * 57e3)
-            a, b, e = lpv.evaluate(th)
-            k = affine_gains(phys["gains"], th[None], *phys["sched"])[0]
-            acl = a + b @ k
+            acl, e = _phys_loop(phys, v, lam)
             kap = min(KAPPA_MAX, AY_MAX / v**2)
             z = -np.linalg.solve(t @ acl @ ti, t @ (e @ np.array([v, -lk]) - c * acl[:, 0])) * kap
             worst_level = max(worst_level, float(z @ inv.Pz @ z))
@@ -265,19 +270,14 @@ def test_no_admissible_model_pushes_out_of_the_boundary(phys):
     """Pointwise, with the true physics: on boundary points of the ellipsoid (random, and the
     |e_y|-extreme ones) d/dt z'Pz z <= 0 for every (theta, kappa) of a grid of the sets; a
     shrunk ellipsoid (1.6 Pz) fails the same test, so the test can fail."""
-    from lpvlane.synthesis.invariant import affine_gains
-
-    lpv, inv, lk = phys["lpv"], phys["inv"], phys["lk"]
+    inv, lk = phys["inv"], phys["lk"]
     t = lookahead_transform(lk)
     ti = np.linalg.inv(t)
     c = 0.5 * lk**2
     models = []
     for v in np.linspace(*V_RANGE, 9):
         for lam in (0.0, 0.5, 1.0):
-            th = theta_from(v, lam * 70e3 + (1 - lam) * 74e3, lam * 61e3 + (1 - lam) * 57e3)
-            a, b, e = lpv.evaluate(th)
-            k = affine_gains(phys["gains"], th[None], *phys["sched"])[0]
-            acl = a + b @ k
+            acl, e = _phys_loop(phys, v, lam)
             g = t @ (e @ np.array([v, -lk]) - c * acl[:, 0]) * min(KAPPA_MAX, AY_MAX / v**2)
             models.append((t @ acl @ ti, g))
 
