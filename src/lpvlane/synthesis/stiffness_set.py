@@ -48,6 +48,10 @@ class StiffnessProductSet(TiedProductVertices):
 
     def __post_init__(self) -> None:
         vt = np.atleast_2d(np.asarray(self.eta_vertices_theta, float))
+        for x in np.atleast_1d(np.asarray(self.scales, dtype=object)):
+            if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+                raise ParameterError("stiffness scale", x, "a number in [0.5, 1.5]",
+                                     "stiffness uncertainty")
         sc = tuple(float(x) for x in np.atleast_1d(self.scales))
         if vt.shape[1] != 5 or vt.shape[0] < 1:
             raise ParameterError("stiffness product set vertices_theta", vt.shape, "(P >= 1, 5)")
