@@ -43,3 +43,45 @@ def test_effective_settings_decide_the_design_key(tmp_path):
         assert keys[("plain", c)] != keys[("other-alpha", c)]
     assert len(p.designs) == 4 and len(p.data) == 1
     assert keys[("plain", "lti")] != keys[("plain", "lpv-reduced")]
+
+
+NOISE_SUITE = """
+name = "noise-keys"
+[design]
+collect = {{ n_roads = 1, road_length_m = 1000.0 }}
+[defaults]
+controllers = ["lti", "lqr-scheduled", "lti-robust", "lpv-reduced-robust"]
+[[scenario]]
+name = "clean"
+road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
+[[scenario]]
+name = "faint"
+road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
+sensing = {{ camera_noise_m = 0.005 }}
+[[scenario]]
+name = "noisy"
+road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
+sensing = {{ camera_noise_m = 0.03 }}
+[[scenario]]
+name = "noisy-explicit"
+road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
+sensing = {{ camera_noise_m = 0.03 }}
+synthesis = {{ camera_noise_m = 0.0 }}
+"""
+
+
+def test_robust_kinds_are_designed_for_the_scenarios_camera_noise(tmp_path):
+    """The camera noise of a scenario reaches the noise-aware kinds only: a noisy camera
+    (>= the threshold) is a new robust design, a faint one and every other kind share the
+    noise-free design, and an explicit synthesis.camera_noise_m wins."""
+    f = tmp_path / "noise.toml"
+    f.write_text(NOISE_SUITE.format())
+    p = plan(load_suite(f, check_drivable=False))
+    keys = {(sc.name, c): key for sc, c, key, _ in p.runs}
+    for c in ("lti", "lqr-scheduled"):
+        assert keys[("clean", c)] == keys[("faint", c)] == keys[("noisy", c)]
+    for c in ("lti-robust", "lpv-reduced-robust"):
+        assert keys[("clean", c)] == keys[("faint", c)] == keys[("noisy-explicit", c)]
+        assert keys[("noisy", c)] != keys[("clean", c)]
+        assert p.designs[keys[("noisy", c)]][2]["camera_noise_m"] == 0.03
+    assert len(p.designs) == 6

@@ -7,6 +7,7 @@ import pytest
 
 from synthesis_data import make_reduction, make_theta
 
+from lpvlane.errors import ParameterError
 from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
 from lpvlane.synthesis.delay import delay_margin, recheck_delay, vertex_margin_steps
 from lpvlane.synthesis.design import DESIGN_KINDS, design, vertex_models
@@ -250,3 +251,46 @@ def test_reduced_robust_certified_for_softer_tyres_and_verified(setup):
     assert not rep.certified and any("stiffness product set" in r for r in rep.reasons)
     # softer tyres need more feedback: the robust gains' heading / offset gains are larger
     assert np.abs(d.gains[:, 0, 0]).mean() > np.abs(nominal.gains[:, 0, 0]).mean()
+
+
+def test_noise_aware_robust_settings():
+    """A noisy camera (>= robust_noise_min_m) raises the robust designs' de_y normalisation
+    scale; below the threshold, and for the paper's settings, nothing changes."""
+    base = SynthesisSettings()
+    assert base.robust().state_scale == base.state_scale
+    assert SynthesisSettings(camera_noise_m=0.005).robust().state_scale == base.state_scale
+    noisy = SynthesisSettings(camera_noise_m=0.02)
+    assert noisy.noise_aware() and noisy.state_scale == base.state_scale  # paper kinds
+    sc = noisy.robust().state_scale
+    assert sc[1] == noisy.robust_noise_de_y_scale_mps and sc[0] == base.state_scale[0]
+    assert sc[2:] == base.state_scale[2:]
+    # a de_y scale already above the noise scale is kept
+    big = SynthesisSettings(camera_noise_m=0.02, state_scale=(1.0, 8.0, 0.05, 0.05))
+    assert big.robust().state_scale[1] == 8.0
+    assert not SynthesisSettings(camera_noise_m=0.0, robust_noise_min_m=0.0).noise_aware()
+    for name, bad in (("camera_noise_m", -0.01), ("robust_noise_min_m", 2.0),
+                      ("robust_noise_de_y_scale_mps", 0.0)):
+        with pytest.raises(ParameterError, match=name):
+            SynthesisSettings(**{name: bad})
+
+
+def test_noise_aware_design_shrinks_de_y_gain_and_verifies(setup):
+    """The design for a noisy camera normalises de_y on the larger scale, so its gain bound
+    holds for |de_y| up to that scale (|K_dey| * scale <= gain bound: the initial set contains
+    that point); it stores the settings it used and passes the full re-verification; a file
+    with the noise-free design's gains and the noisy design's P does not."""
+    veh, lpv, theta, red = setup
+    s = FAST.replace(delay_redesigns=0)
+    quiet = design("lpv-reduced-robust", red, lpv, s, theta, with_alpha_max=False,
+                   with_delay_margin=False)
+    noisy = design("lpv-reduced-robust", red, lpv, s.replace(camera_noise_m=0.03), theta,
+                   with_alpha_max=False, with_delay_margin=False)
+    scale = s.robust_noise_de_y_scale_mps
+    assert np.abs(noisy.gains[:, 0, 1]).max() * scale <= s.gain_bound_rad * (1 + 1e-6)
+    assert not np.allclose(noisy.gains, quiet.gains)
+    data = controller_dict(noisy, veh, red)
+    assert data["settings"]["camera_noise_m"] == 0.03
+    assert data["state_scale"][1] == s.robust_noise_de_y_scale_mps
+    assert verify_controller_json(data).certified
+    forged = dict(data, gains=np.asarray(quiet.gains).tolist())
+    assert not verify_controller_json(forged).certified

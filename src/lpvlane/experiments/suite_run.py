@@ -181,7 +181,7 @@ def plan(suite: Suite) -> _Plan:
     """Distinct data sets and designs, and the (scenario, controller) runs."""
     from lpvlane.experiments.common import plant_record
     from lpvlane.experiments.config import _override
-    from lpvlane.synthesis import DESIGN_KINDS, SynthesisSettings
+    from lpvlane.synthesis import DESIGN_KINDS, NOISE_AWARE_KINDS, SynthesisSettings
 
     data: dict = {}
     designs: dict = {}
@@ -194,11 +194,22 @@ def plan(suite: Suite) -> _Plan:
                                      "reduce": suite.design["reduce"]})[:12]
         data.setdefault(dkey, (vspec, suite_collect(suite.design["collect"]),
                                suite.design["reduce"]))
-        syn = {**suite.design["synthesis"], **sc.spec["synthesis"]}
-        # the effective settings (defaults included), so a changed default is a new design
-        eff = _override(SynthesisSettings(), syn, "synthesis", "suite").to_dict()
+        syn0 = {**suite.design["synthesis"], **sc.spec["synthesis"]}
+        # The robust kinds are designed for the scenario's camera (its noise shapes the de_y
+        # normalisation, SynthesisSettings.robust); an explicit synthesis.camera_noise_m wins.
+        syn_noise = {"camera_noise_m": float(sc.spec["sensing"].get("camera_noise_m", 0.0)),
+                     **syn0}
         for c in sc.spec["controllers"]:
             if c in DESIGN_KINDS:
+                syn = syn_noise if c in NOISE_AWARE_KINDS else syn0
+                # the effective settings (defaults included), so a changed default is a new
+                # design; below the noise threshold a noisy camera gives the noise-free design
+                st = _override(SynthesisSettings(), syn, "synthesis", "suite")
+                if c in NOISE_AWARE_KINDS and not st.noise_aware():
+                    syn = {k: v for k, v in syn.items() if k != "camera_noise_m"} \
+                        if "camera_noise_m" not in syn0 else syn
+                    st = _override(SynthesisSettings(), syn, "synthesis", "suite")
+                eff = st.to_dict()
                 key = f"{c}-" + sha256_obj({"data": dkey, "kind": c, "synthesis": eff})[:12]
                 designs.setdefault(key, (dkey, c, syn))
                 runs.append((sc, c, key, None))

@@ -32,6 +32,10 @@ PAPER_KINDS: tuple[str, ...] = ("lti", "lpv-full", "lpv-reduced")
 ROBUST_KINDS: tuple[str, ...] = ("lpv-reduced-robust", "lpv-full-robust", "lti-robust",
                                  "lqr-scheduled")
 DESIGN_KINDS: tuple[str, ...] = PAPER_KINDS + ROBUST_KINDS
+#: The kinds designed with :meth:`SynthesisSettings.robust` (the robust objective), whose
+#: design depends on the camera noise (``SynthesisSettings.camera_noise_m``): suites pass each
+#: scenario's camera noise to these only (lqr-scheduled and the paper's kinds ignore it).
+NOISE_AWARE_KINDS: tuple[str, ...] = ("lpv-reduced-robust", "lpv-full-robust", "lti-robust")
 #: LTI design speed of the paper: 50 km/h.
 LTI_SPEED_MPS: float = 50.0 / 3.6
 #: Default largest curvature for the invariant set: the interchange's 80 m radius.

@@ -174,6 +174,21 @@ class SynthesisSettings:
         (under-inflation, cold or new-tread tyres, a stiffness the vehicle data overstate);
         0.85 of 0.8 / 0.85 / 0.9 on ROBUST4's development set (0.8 costs nominal RMS e_y:
         larger gains; docs/synthesis.md section 13).
+    camera_noise_m : float
+        Design-time camera point-noise std [m], [0, 1] (the sensor the design is for; suites
+        pass each scenario's ``sensing.camera_noise_m`` to the robust kinds). Default 0.
+    robust_noise_min_m, robust_noise_de_y_scale_mps : float
+        Camera-noise-aware robust designs (``lpv-reduced-robust``, ``lpv-full-robust``,
+        ``lti-robust``): from ``camera_noise_m >= robust_noise_min_m`` (default 0.01 m, [0, 1])
+        the normalisation scale of ``de_y`` (``state_scale[1]``) is raised to at least
+        ``robust_noise_de_y_scale_mps`` (default 5 m/s, (0, 100]). ``de_y`` is the one state no
+        sensor measures: the lane estimator differentiates the camera's offset, so its rate
+        noise is about 5.5 x the camera noise (alpha-beta 0.7 / 0.25 at 20 Hz); the larger
+        scale makes the initial-set normalisation and the gain bound see that range and
+        shrinks the de_y gain where the design relies on it (BMW 59 km/h vertex: -0.034 ->
+        -0.006). Noise-free designs are unchanged. 5 m/s is session 10's development-set
+        choice (docs/synthesis.md section 13), checked in session 11 on 6 noisy scenarios of
+        the standard and a held-out suite (section 14).
     """
 
     alpha: float = 0.5
@@ -210,6 +225,9 @@ class SynthesisSettings:
     robust_reference_lead_s: float = 0.1
     robust_stiffness_scale_min: float = 0.85
     robust_stiffness_scale_max: float = 1.0
+    camera_noise_m: float = 0.0
+    robust_noise_min_m: float = 0.01
+    robust_noise_de_y_scale_mps: float = 5.0
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -275,11 +293,26 @@ class SynthesisSettings:
                     context=ctx)
         check_range("robust_stiffness_scale_max", self.robust_stiffness_scale_max, 1.0, 1.5,
                     context=ctx)
+        check_range("camera_noise_m", self.camera_noise_m, 0.0, 1.0, context=ctx)
+        check_range("robust_noise_min_m", self.robust_noise_min_m, 0.0, 1.0, context=ctx)
+        check_range("robust_noise_de_y_scale_mps", self.robust_noise_de_y_scale_mps, 0.0, 100.0,
+                    low_open=True, context=ctx)
+
+    def noise_aware(self) -> bool:
+        """True if the robust designs are for a noisy camera (``camera_noise_m >=
+        robust_noise_min_m``, with some noise)."""
+        return self.camera_noise_m > 0.0 and self.camera_noise_m >= self.robust_noise_min_m
 
     def robust(self) -> "SynthesisSettings":
-        """The settings of the robust designs: the robust LQ weights in place of the paper's."""
+        """The settings of the robust designs: the robust LQ weights in place of the paper's,
+        and for a noisy camera (:meth:`noise_aware`) the de_y normalisation scale raised to
+        ``robust_noise_de_y_scale_mps``."""
+        scale = self.state_scale
+        if self.noise_aware():
+            scale = (scale[0], max(scale[1], self.robust_noise_de_y_scale_mps), scale[2], scale[3])
         return dataclasses.replace(self, cost_state_weights=self.robust_cost_state_weights,
-                                   cost_input_weight=self.robust_cost_input_weight)
+                                   cost_input_weight=self.robust_cost_input_weight,
+                                   state_scale=scale)
 
     def replace(self, **changes: Any) -> "SynthesisSettings":
         """Validated copy with some fields changed."""
