@@ -268,6 +268,8 @@ def test_noise_aware_robust_settings():
     big = SynthesisSettings(camera_noise_m=0.02, state_scale=(1.0, 8.0, 0.05, 0.05))
     assert big.robust().state_scale[1] == 8.0
     assert not SynthesisSettings(camera_noise_m=0.0, robust_noise_min_m=0.0).noise_aware()
+    at = SynthesisSettings(camera_noise_m=base.robust_noise_min_m)  # the threshold counts
+    assert at.noise_aware() and at.robust().state_scale[1] == at.robust_noise_de_y_scale_mps
     for name, bad in (("camera_noise_m", -0.01), ("robust_noise_min_m", 2.0),
                       ("robust_noise_de_y_scale_mps", 0.0)):
         with pytest.raises(ParameterError, match=name):
