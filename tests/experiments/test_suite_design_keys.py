@@ -8,29 +8,21 @@ from lpvlane.experiments.suite import load_suite
 from lpvlane.experiments.suite_run import plan
 from lpvlane.synthesis import SynthesisSettings
 
-SUITE = """
-name = "keys"
-[design]
-collect = {{ n_roads = 1, road_length_m = 1000.0 }}
-[defaults]
-controllers = ["lti", "lpv-reduced"]
-[[scenario]]
-name = "plain"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-[[scenario]]
-name = "explicit-default"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-synthesis = {{ alpha = {alpha} }}
-[[scenario]]
-name = "other-alpha"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-synthesis = {{ alpha = {other} }}
-"""
+def _suite(name: str, controllers: str, scenarios: list[tuple[str, str]]) -> str:
+    """A one-road suite: a 1 km collection, the controllers, and (name, extra TOML line)
+    scenarios on the same arc."""
+    head = (f'name = "{name}"\n[design]\ncollect = {{ n_roads = 1, road_length_m = 1000.0 }}\n'
+            f"[defaults]\ncontrollers = {controllers}\n")
+    return head + "".join(f'[[scenario]]\nname = "{n}"\n'
+                          'road = { kind = "arc", radius_m = 300, angle_deg = 30 }\n'
+                          f"{extra}\n" for n, extra in scenarios)
 
 
 def _keys(tmp_path, alpha: float, other: float) -> dict:
     f = tmp_path / "keys.toml"
-    f.write_text(SUITE.format(alpha=alpha, other=other))
+    f.write_text(_suite("keys", '["lti", "lpv-reduced"]', [
+        ("plain", ""), ("explicit-default", f"synthesis = {{ alpha = {alpha} }}"),
+        ("other-alpha", f"synthesis = {{ alpha = {other} }}")]))
     p = plan(load_suite(f, check_drivable=False))
     return {(sc.name, c): key for sc, c, key, _ in p.runs}, p
 
@@ -45,37 +37,17 @@ def test_effective_settings_decide_the_design_key(tmp_path):
     assert keys[("plain", "lti")] != keys[("plain", "lpv-reduced")]
 
 
-NOISE_SUITE = """
-name = "noise-keys"
-[design]
-collect = {{ n_roads = 1, road_length_m = 1000.0 }}
-[defaults]
-controllers = ["lti", "lqr-scheduled", "lti-robust", "lpv-reduced-robust"]
-[[scenario]]
-name = "clean"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-[[scenario]]
-name = "faint"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-sensing = {{ camera_noise_m = 0.005 }}
-[[scenario]]
-name = "noisy"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-sensing = {{ camera_noise_m = 0.03 }}
-[[scenario]]
-name = "noisy-explicit"
-road = {{ kind = "arc", radius_m = 300, angle_deg = 30 }}
-sensing = {{ camera_noise_m = 0.03 }}
-synthesis = {{ camera_noise_m = 0.0 }}
-"""
-
-
 def test_robust_kinds_are_designed_for_the_scenarios_camera_noise(tmp_path):
     """The camera noise of a scenario reaches the noise-aware kinds only: a noisy camera
     (>= the threshold) is a new robust design, a faint one and every other kind share the
     noise-free design, and an explicit synthesis.camera_noise_m wins."""
     f = tmp_path / "noise.toml"
-    f.write_text(NOISE_SUITE.format())
+    kinds = '["lti", "lqr-scheduled", "lti-robust", "lpv-reduced-robust"]'
+    f.write_text(_suite("noise-keys", kinds, [
+        ("clean", ""), ("faint", "sensing = { camera_noise_m = 0.005 }"),
+        ("noisy", "sensing = { camera_noise_m = 0.03 }"),
+        ("noisy-explicit",
+         "sensing = { camera_noise_m = 0.03 }\nsynthesis = { camera_noise_m = 0.0 }")]))
     p = plan(load_suite(f, check_drivable=False))
     keys = {(sc.name, c): key for sc, c, key, _ in p.runs}
     for c in ("lti", "lqr-scheduled"):
