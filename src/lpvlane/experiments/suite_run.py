@@ -195,20 +195,18 @@ def plan(suite: Suite) -> _Plan:
         data.setdefault(dkey, (vspec, suite_collect(suite.design["collect"]),
                                suite.design["reduce"]))
         syn0 = {**suite.design["synthesis"], **sc.spec["synthesis"]}
-        # The robust kinds are designed for the scenario's camera (its noise shapes the de_y
-        # normalisation, SynthesisSettings.robust); an explicit synthesis.camera_noise_m wins.
-        syn_noise = {"camera_noise_m": float(sc.spec["sensing"].get("camera_noise_m", 0.0)),
-                     **syn0}
+        # The robust kinds are designed for the scenario's camera: a noise at or above the
+        # threshold shapes their de_y normalisation (SynthesisSettings.robust); below it they
+        # share the noise-free design. An explicit synthesis.camera_noise_m wins.
+        noisy = {**syn0, "camera_noise_m": float(sc.spec["sensing"].get("camera_noise_m", 0.0))}
+        if "camera_noise_m" in syn0 or not _override(SynthesisSettings(), noisy, "synthesis",
+                                                     "suite").noise_aware():
+            noisy = syn0
         for c in sc.spec["controllers"]:
             if c in DESIGN_KINDS:
-                syn = syn_noise if c in NOISE_AWARE_KINDS else syn0
-                # the effective settings (defaults included), so a changed default is a new
-                # design; below the noise threshold a noisy camera gives the noise-free design
+                syn = noisy if c in NOISE_AWARE_KINDS else syn0
+                # the effective settings (defaults included), so a changed default is a new design
                 st = _override(SynthesisSettings(), syn, "synthesis", "suite")
-                if c in NOISE_AWARE_KINDS and not st.noise_aware():
-                    syn = {k: v for k, v in syn.items() if k != "camera_noise_m"} \
-                        if "camera_noise_m" not in syn0 else syn
-                    st = _override(SynthesisSettings(), syn, "synthesis", "suite")
                 eff = st.to_dict()
                 key = f"{c}-" + sha256_obj({"data": dkey, "kind": c, "synthesis": eff})[:12]
                 designs.setdefault(key, (dkey, c, syn))

@@ -13,9 +13,9 @@ load_controller              controller.json (schema lpvlane.controller/1)
 """
 
 from lpvlane.synthesis.certificate import CertificateReport, certify, gamma_required, phi_matrix
-from lpvlane.synthesis.design import (DESIGN_KINDS, NOISE_AWARE_KINDS, Design, alpha_max, design, design_lti,
-                                      design_polytopic, diagnose, gamma_max, lti_point,
-                                      scale_models, vertex_models)
+from lpvlane.synthesis.design import (DESIGN_KINDS, NOISE_AWARE_KINDS, Design, alpha_max,
+                                      design, design_lti, design_polytopic, diagnose, gamma_max,
+                                      lti_point, scale_models, vertex_models)
 from lpvlane.synthesis.export import (SCHEMA, OnlineController, controller_dict, load_controller,
                                       model_from_numbers, read_controller_json,
                                       verify_controller_json, write_controller_json)
