@@ -546,6 +546,9 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
     sps = StiffnessProductSet(np.asarray(poly["vertices_theta"], float),
                               stiffness_scales(lo, hi))
     res = synthesize_product(sps, lpv, s, "lpv-reduced-robust", with_alpha_max)
+    floor = None
+    if s.robust_share_min is not None and theta_data is not None:
+        res, floor = _apply_share_floor(res, sps, lpv, s, reduction, theta_data)
     A, B, _ = vertex_models(lpv, sps.eta_vertices_theta)
     product_report = res["report"]
     res = dict(res, report=certify(A, B, res["gains"], res["P"], res["tau"], s.alpha,
@@ -560,7 +563,58 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
                          kappa_max=kappa_max, with_alpha_max=with_alpha_max, solved=res)
     d.extra["stiffness_set"] = sps
     d.extra["stiffness_report"] = product_report
+    if floor is not None:
+        d.extra["share_floor"] = floor
     return d
+
+
+def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, reduction: dict,
+                       theta_data) -> tuple[dict, dict]:
+    """The feed-forward-share floor (:mod:`lpvlane.synthesis.share_floor`) on a certified
+    product-set solve: the reshaped gains with their new P, tau if they pass the same numpy
+    re-checks as the first solve (P-form conditions over the stiffness product set, gain
+    bound, initial set), else the first solve with the reason recorded."""
+    from lpvlane.synthesis.certificate import check_constraints
+    from lpvlane.synthesis.residual import certify_product
+    from lpvlane.synthesis.share_floor import share_floor_gains, share_points
+
+    t0 = time.perf_counter()
+    norm = reduction.get("normalization") or {}
+    poly = reduction["polytope"]
+    coords = Membership(polytope_from_vertices(np.asarray(poly["vertices_eta"], float)))
+    th = np.atleast_2d(np.asarray(theta_data, float))
+    lo, hi = s.robust_share_speed_mps
+    th = th[(th[:, 0] >= lo) & (th[:, 0] <= hi)]
+    rec = {"rho_min": float(s.robust_share_min), "speed_mps": [lo, hi], "applied": False}
+    if th.shape[0] == 0:
+        rec["status"] = f"no data point in the speed band {lo:g}-{hi:g} m/s"
+        return res, rec
+    eta = ((th - np.asarray(norm.get("offset"), float)) / np.asarray(norm.get("scale"), float)
+           ) @ np.asarray(reduction["U_s"], float)
+    xi, _ = coords.coords_batch(eta, return_outside=True)
+    xi, x1, d1 = share_points(lpv, th, xi, float(lpv.meta.get("lookahead_m", 10.0)))
+    A, B, _ = lpv.evaluate(sps.vertices_theta)
+    d = np.asarray(s.state_scale)
+    fl, cert = share_floor_gains(A, B, res["gains"], alpha=s.alpha, gamma=res["gamma"],
+                                 state_scale=d, gain_bound_rad=s.gain_bound_rad,
+                                 gain_index=sps.gain_index, pairs=sps.pairs, xi=xi, x1=x1,
+                                 d1=d1, rho_min=float(s.robust_share_min), solvers=s.solvers)
+    rec.update(fl.as_dict())
+    rec["wall_s"] = time.perf_counter() - t0
+    if cert is None:
+        return res, rec
+    p_new, tau_new, _ = cert
+    rep = certify_product(sps, A, B, fl.gains, p_new, tau_new, s.alpha, res["gamma"],
+                          state_scale=d, margin=s.certificate_margin, min_eig_p=s.min_eig_p)
+    nums, reasons = check_constraints(p_new, fl.gains, d, s.gain_bound_rad)
+    if not rep.certified or reasons:
+        rec["status"] = "numpy re-check failed: " + "; ".join(list(rep.reasons) + reasons)
+        return res, rec
+    rec["applied"] = True
+    rec["gains_before"] = np.asarray(res["gains"], float).reshape(-1, 4).tolist()
+    rec["objective_value_before"] = res.get("objective_value")
+    return dict(res, gains=fl.gains, P=p_new, tau=float(tau_new), report=rep,
+                constraints=nums), rec
 
 
 def design_feedforward(s: SynthesisSettings) -> dict:

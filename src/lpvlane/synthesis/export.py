@@ -188,6 +188,8 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         out["l2_gain"] = extra["l2_gain"]
     if extra.get("feedforward") is not None:  # the design's own feed-forward reference
         out["feedforward"] = extra["feedforward"]
+    if extra.get("share_floor") is not None:  # optional gain reshaping (synthesis.share_floor)
+        out["share_floor"] = extra["share_floor"]
     sps, srep = extra.get("stiffness_set"), extra.get("stiffness_report")
     if sps is not None and srep is not None:  # issue #10: stiffness-uncertainty product set
         out["stiffness_uncertainty"] = dict(sps.to_dict(), max_eig_phi=srep.max_eig_phi,

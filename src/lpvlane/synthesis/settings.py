@@ -189,6 +189,19 @@ class SynthesisSettings:
         -0.006). Noise-free designs are unchanged. 5 m/s is session 10's development-set
         choice (docs/synthesis.md section 13), checked in session 11 on 6 noisy scenarios of
         the standard and a held-out suite (section 14).
+    robust_share_min : float or None
+        Feed-forward-share floor of ``lpv-reduced-robust`` [-], [-1, 1], or None (default:
+        off): after the guaranteed-cost solve the e_yL gains are moved the least (scaled state)
+        such that ``rho = (d1 - K x1) / d1`` is at least this at every operating point of the
+        data with a speed in ``robust_share_speed_mps``, and certified anew (new P, tau; same
+        alpha, gamma, stiffness set, gain bound; :mod:`lpvlane.synthesis.share_floor`). A
+        performance option, not the default: on the standard suite (BMW, 0.3 in 15-25 m/s)
+        the geometric-mean RMS e_y ratio to the best baseline drops 0.73 -> 0.63 while the
+        softer-tyre scenarios get worse (docs/synthesis.md section 15).
+    robust_share_speed_mps : (float, float)
+        Speed band [m/s] of the data points that carry the floor, ``0 <= low < high <= 100``.
+        Default (15, 25): where the robust design's ``rho`` crosses zero (BMW data: -0.02 at
+        16-18 m/s; -1.0 at 9 m/s, where the design wins with it, and > 1 above 24 m/s).
     """
 
     alpha: float = 0.5
@@ -228,6 +241,8 @@ class SynthesisSettings:
     camera_noise_m: float = 0.0
     robust_noise_min_m: float = 0.01
     robust_noise_de_y_scale_mps: float = 5.0
+    robust_share_min: float | None = None
+    robust_share_speed_mps: tuple[float, float] = (15.0, 25.0)
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -297,6 +312,15 @@ class SynthesisSettings:
         check_range("robust_noise_min_m", self.robust_noise_min_m, 0.0, 1.0, context=ctx)
         check_range("robust_noise_de_y_scale_mps", self.robust_noise_de_y_scale_mps, 0.0, 100.0,
                     low_open=True, context=ctx)
+        if self.robust_share_min is not None:
+            check_range("robust_share_min", self.robust_share_min, -1.0, 1.0, context=ctx)
+        band = self.robust_share_speed_mps
+        if (not isinstance(band, (tuple, list)) or len(band) != 2
+                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
+                or not (0.0 <= band[0] < band[1] <= 100.0)):
+            raise ParameterError("robust_share_speed_mps", band,
+                                 "two speeds [m/s] with 0 <= low < high <= 100", ctx)
+        object.__setattr__(self, "robust_share_speed_mps", (float(band[0]), float(band[1])))
 
     def noise_aware(self) -> bool:
         """True if the robust designs are for a noisy camera (``camera_noise_m >=
