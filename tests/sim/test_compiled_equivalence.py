@@ -119,6 +119,36 @@ def test_design_reference_scheduled_alike():
     assert not np.array_equal(c["e_y_m"], d["e_y_m"])  # without it: "steady"
 
 
+def test_gain_blend_and_yaw_observer_alike():
+    """A design's gentle-road gains (blended by the previewed lateral acceleration) and its
+    yaw-rate observer run identically in both loops; each changes the run."""
+    st = ClosedLoopSettings(camera=CameraSettings(latency_s=0.1),
+                            imu=ImuSettings(yaw_rate_noise_std_radps=0.002, seed=2))
+    base = _lpv_controller("simplex")
+    gentle = np.asarray(base._gains).copy()
+    gentle[:, 0] *= 0.6
+
+    def ctrl(blend=True, observer=True):
+        c = _lpv_controller("simplex")
+        return ScheduledStateFeedback(
+            c.scheduler, VEH.steer_max_rad, design="test-blend",
+            feedforward={"reference": "scheduled", "reference_lead_s": 0.1},
+            gains_gentle=gentle.reshape(-1, 1, 4) if blend else None,
+            blend_ay_mps2=(1.0, 1.8) if blend else None,
+            yaw_observer={"gain": 2.5, "dead_band_rel": 0.0, "tau_s": 0.3} if observer else None)
+
+    a = _python(VEH, TYRE, _short_road(), ctrl(), st, log_every=4)
+    b = simulate_compiled(VEH, TYRE, _short_road(), ctrl(), st, log_every=4)
+    _compare(a, b)
+    for kw in ({"blend": False}, {"observer": False}):
+        c = simulate_compiled(VEH, TYRE, _short_road(), ctrl(**kw), st, log_every=4)
+        assert not np.array_equal(b["e_y_m"], c["e_y_m"]), kw
+    off = simulate_compiled(VEH, TYRE, _short_road(), ctrl(),
+                            dataclasses.replace(st, yaw_observer="off"), log_every=4)
+    c = simulate_compiled(VEH, TYRE, _short_road(), ctrl(observer=False), st, log_every=4)
+    assert np.array_equal(off["e_y_m"], c["e_y_m"])       # "off" = no observer
+
+
 def _both(ctrl_fn, st):
     """(Python, compiled) outcome: the SimulationError raised, or the result."""
     out = []

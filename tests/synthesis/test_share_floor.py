@@ -1,5 +1,6 @@
-"""Optional feed-forward-share floor of lpv-reduced-robust (issue #10, session 12): the shaped
-gains meet the floor, move only the e_yL column, and are certified anew (numpy, verify)."""
+"""Gentle-road gains of lpv-reduced-robust (issue #10, session 12): the shaped gains meet the
+feed-forward-share floor, move only the e_yL column, and share one new P with the design's
+gains (numpy, verify); the design's yaw-rate observer entry."""
 
 from __future__ import annotations
 
@@ -28,9 +29,11 @@ def setup():
     {"robust_share_min": 1.5}, {"robust_share_min": float("nan")},
     {"robust_share_speed_mps": (20.0, 10.0)}, {"robust_share_speed_mps": (1.0, 2.0, 3.0)},
     {"robust_share_speed_mps": (-1.0, 5.0)}, {"robust_share_speed_mps": (True, 30.0)},
-    {"robust_share_speed_mps": (10.0, 120.0)}])
+    {"robust_share_speed_mps": (10.0, 120.0)}, {"robust_share_ay_mps2": (2.0, 1.0)},
+    {"robust_yaw_observer_gain": 11.0}, {"robust_yaw_observer_tau_s": 0.0},
+    {"robust_yaw_observer_dead_band": -0.1}])
 def test_settings_rejected(changes):
-    with pytest.raises(ParameterError, match="robust_share"):
+    with pytest.raises(ParameterError, match="robust_"):
         SynthesisSettings(**changes)
 
 
@@ -38,7 +41,8 @@ def test_settings_band_from_toml_list_is_a_tuple():
     s = SynthesisSettings.from_dict({"robust_share_min": 0.3, "robust_share_speed_mps": [12, 20]})
     assert s.robust_share_speed_mps == (12.0, 20.0)
     assert hash(s) == hash(s.replace())                    # stays hashable
-    assert SynthesisSettings().robust_share_min is None     # off by default
+    d = SynthesisSettings()
+    assert d.robust_share_min == 0.3 and d.robust_yaw_observer_gain == 2.5  # the defaults
 
 
 def test_shaped_gains_meet_the_floor_moving_only_eyl(setup):
@@ -63,33 +67,49 @@ def test_shaped_gains_meet_the_floor_moving_only_eyl(setup):
     assert k2 is None and "infeasible" in status
 
 
-def test_design_with_floor_is_certified_and_verified(setup):
+def test_design_with_gentle_gains_is_certified_and_verified(setup):
     veh, lpv, theta, red = setup
-    base = design("lpv-reduced-robust", red, lpv, FAST, theta, with_alpha_max=False)
-    assert "share_floor" not in base.extra
-    d = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_share_min=0.5), theta,
-               with_alpha_max=False)
-    rec = d.extra["share_floor"]
+    off = FAST.replace(robust_share_min=None, robust_yaw_observer_gain=None)
+    base = design("lpv-reduced-robust", red, lpv, off, theta, with_alpha_max=False)
+    assert base.extra.get("gain_blend") is None and base.extra.get("yaw_observer") is None
+    s = FAST.replace(robust_share_min=0.5, robust_yaw_observer_gain=2.0)
+    d = design("lpv-reduced-robust", red, lpv, s, theta, with_alpha_max=False)
+    rec = d.extra["gain_blend"]
     assert rec["applied"] and rec["status"] == "certified"
     assert rec["rho_before_min"] < 0.5 <= rec["rho_after_min"] + 1e-6
     assert d.certified
-    g0, g1 = np.asarray(rec["gains_before"]), d.gains.reshape(-1, 4)
-    assert np.allclose(g0[:, 1:], g1[:, 1:]) and not np.allclose(g0[:, 0], g1[:, 0])
-    assert not np.allclose(d.P, base.P)                    # certified with its own P
+    assert np.allclose(d.gains, base.gains)                # the curve gains are the design's
+    gg = np.asarray(rec["gains_gentle"]).reshape(-1, 4)
+    g0 = base.gains.reshape(-1, 4)
+    assert np.allclose(gg[:, 1:], g0[:, 1:]) and not np.allclose(gg[:, 0], g0[:, 0])
+    assert not np.allclose(d.P, base.P)                    # one new P for both sets
     data = controller_dict(d, veh, red)
-    assert data["share_floor"]["applied"] is True
+    assert data["gain_blend"]["ay_mps2"] == [1.0, 1.8]
+    assert data["yaw_observer"]["gain"] == 2.0
     rep = verify_controller_json(data)
     assert rep.certified, rep.reasons
-    # tampered gains (e_yL gain x5) with the file's P: the numpy re-check fails
-    forged = dict(data, gains=(np.asarray(data["gains"]) * np.array([5.0, 1, 1, 1])).tolist())
+    # tampered gentle gains (e_yL gain x5) with the file's P: the numpy re-check fails
+    bad = np.asarray(data["gain_blend"]["gains_gentle"]) * np.array([5.0, 1, 1, 1])
+    forged = dict(data, gain_blend=dict(data["gain_blend"], gains_gentle=bad.tolist()))
+    r2 = verify_controller_json(forged)
+    assert not r2.certified and any("gain_blend" in x for x in r2.reasons)
+    forged = dict(data, gain_blend=dict(data["gain_blend"], ay_mps2=[2.0, 1.0]))
     assert not verify_controller_json(forged).certified
+    forged = dict(data, yaw_observer={"gain": 50.0, "dead_band_rel": 0.0, "tau_s": 0.3})
+    assert not verify_controller_json(forged).certified
+    # the online controller carries both elements
+    from lpvlane.control.lateral import lateral_controller
+    ctrl = lateral_controller(data, veh.steer_max_rad)
+    assert ctrl.blend_ay_mps2 == (1.0, 1.8) and ctrl.yaw_observer["gain"] == 2.0
+    assert ctrl.blend_weight(20.0, 0.5 / 400) == 0.0 and ctrl.blend_weight(20.0, 1 / 200) == 1.0
+    assert np.allclose(ctrl.blended_gains(0.0), gg) and np.allclose(ctrl.blended_gains(1.0), g0)
 
 
 def test_unreachable_floor_takes_a_certified_step_or_keeps_the_design(setup):
     veh, lpv, theta, red = setup
     d = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_share_min=0.99), theta,
                with_alpha_max=False)
-    rec = d.extra["share_floor"]
+    rec = d.extra["gain_blend_status"]
     assert d.certified
     if rec["applied"]:
         assert rec["status"].startswith("certified")
@@ -101,7 +121,9 @@ def test_no_data_in_the_band_leaves_the_design(setup):
     veh, lpv, theta, red = setup
     s = FAST.replace(robust_share_min=0.5, robust_share_speed_mps=(80.0, 100.0))
     d = design("lpv-reduced-robust", red, lpv, s, theta, with_alpha_max=False)
-    rec = d.extra["share_floor"]
+    rec = d.extra["gain_blend_status"]
     assert rec["applied"] is False and "no data point" in rec["status"]
-    base = design("lpv-reduced-robust", red, lpv, FAST, theta, with_alpha_max=False)
-    assert np.allclose(d.gains, base.gains)
+    assert d.extra["gain_blend"] is None
+    base = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_share_min=None), theta,
+                  with_alpha_max=False)
+    assert np.allclose(d.gains, base.gains) and np.allclose(d.P, base.P)

@@ -44,6 +44,24 @@ def gain_dot(xi: np.ndarray, gains: np.ndarray, x: np.ndarray) -> float:
     return d
 
 
+@numba.njit(cache=True)
+def blend_weight(speed_mps: float, kappa_p_1pm: float, ay_lo: float, ay_hi: float) -> float:
+    """``clip((V^2 |kappa_p| - lo) / (hi - lo), 0, 1)``: weight of the curve gains."""
+    ay = speed_mps * speed_mps * abs(kappa_p_1pm)
+    w = (ay - ay_lo) / (ay_hi - ay_lo)
+    if not (w > 0.0):  # also NaN
+        return 0.0
+    return 1.0 if w > 1.0 else w
+
+
+@numba.njit(cache=True)
+def blend_gains(g_curve: np.ndarray, g_gentle: np.ndarray, b: float, out: np.ndarray) -> None:
+    """``out = b g_curve + (1 - b) g_gentle`` elementwise (both loops)."""
+    for p in range(g_curve.shape[0]):
+        for i in range(g_curve.shape[1]):
+            out[p, i] = b * g_curve[p, i] + (1.0 - b) * g_gentle[p, i]
+
+
 @dataclass
 class LateralStats:
     """Counters accumulated over a run."""
@@ -72,6 +90,17 @@ class ScheduledStateFeedback:
         ``{"reference", "reference_lead_s"}``), used by loops whose
         ``feedforward_tuning.reference`` is ``"design"`` (the default; see
         :func:`lpvlane.control.feedforward.resolve_reference`); None: ``"steady"``.
+    gains_gentle : array (P, 1, 4) or None
+        Second vertex gains for low lateral-acceleration demand (controller.json
+        ``gain_blend``, certified with the same P): with ``blend_ay_mps2 = (lo, hi)`` the loops
+        use ``K = b K_curve + (1 - b) K_gentle``, ``b = clip((V^2 |kappa_p| - lo) / (hi -
+        lo), 0, 1)`` from the previewed feed-forward curvature (:meth:`blend_weight`).
+    blend_ay_mps2 : (float, float) or None
+        The blend band [m/s^2].
+    yaw_observer : dict or None
+        The design's yaw-rate disturbance observer (controller.json ``yaw_observer``,
+        :mod:`lpvlane.control.yaw_observer`), run by loops whose ``yaw_observer`` setting is
+        ``"design"`` (the default).
     """
 
     scheduler: Scheduler
@@ -80,16 +109,54 @@ class ScheduledStateFeedback:
     stats: LateralStats = field(default_factory=LateralStats)
     last_xi: np.ndarray | None = None
     feedforward: dict | None = None
+    gains_gentle: np.ndarray | None = None
+    blend_ay_mps2: tuple[float, float] | None = None
+    yaw_observer: dict | None = None
 
     def __post_init__(self) -> None:
         if not (self.steer_limit_rad > 0 and math.isfinite(self.steer_limit_rad)):
             raise ParameterError("steer_limit_rad", self.steer_limit_rad, "> 0 rad (finite)")
+        ctx = f"controller {self.design or '?'}"
         if self.feedforward is not None:
             from lpvlane.synthesis.ffloop import design_reference
 
-            design_reference(self.feedforward, f"controller {self.design or '?'}")
+            design_reference(self.feedforward, ctx)
         self._gains = np.ascontiguousarray(np.asarray(self.scheduler.gains, float).reshape(-1, 4))
+        if (self.gains_gentle is None) != (self.blend_ay_mps2 is None):
+            raise ParameterError("gains_gentle / blend_ay_mps2", self.blend_ay_mps2,
+                                 "both or neither", ctx)
+        if self.gains_gentle is not None:
+            gg = np.asarray(self.gains_gentle, float).reshape(-1, 4)
+            lo, hi = (float(v) for v in self.blend_ay_mps2)
+            if gg.shape != self._gains.shape or not np.all(np.isfinite(gg)):
+                raise ParameterError("gains_gentle", gg.shape,
+                                     f"finite gains of shape {self._gains.shape}", ctx)
+            if not (0.0 <= lo < hi <= 100.0):
+                raise ParameterError("blend_ay_mps2", self.blend_ay_mps2,
+                                     "0 <= low < high <= 100 m/s^2", ctx)
+            self.blend_ay_mps2 = (lo, hi)
+            self._gains_gentle = np.ascontiguousarray(gg)
+        else:
+            self._gains_gentle = self._gains
+        if self.yaw_observer is not None:
+            from lpvlane.control.yaw_observer import check_entry
+
+            self.yaw_observer = check_entry(self.yaw_observer, ctx)
         self.reset()
+
+    def blend_weight(self, speed_mps: float, kappa_p_1pm: float) -> float:
+        """Weight ``b`` of the curve gains for the previewed curvature (1 without a blend)."""
+        if self.blend_ay_mps2 is None:
+            return 1.0
+        return blend_weight(speed_mps, kappa_p_1pm, self.blend_ay_mps2[0], self.blend_ay_mps2[1])
+
+    def blended_gains(self, b: float) -> np.ndarray:
+        """``b K_curve + (1 - b) K_gentle`` (P, 4) (the compiled loop's arithmetic)."""
+        if self.blend_ay_mps2 is None:
+            return self._gains
+        out = np.empty_like(self._gains)
+        blend_gains(self._gains, self._gains_gentle, b, out)
+        return out
 
     def reset(self) -> None:
         self.stats = LateralStats()
@@ -113,13 +180,16 @@ class ScheduledStateFeedback:
         """Scheduled gain K(theta) (shape (4,)) and update of the outside counter."""
         return self._schedule(theta) @ self._gains
 
-    def steer(self, x: np.ndarray, theta: np.ndarray, xi: np.ndarray | None = None) -> float:
+    def steer(self, x: np.ndarray, theta: np.ndarray, xi: np.ndarray | None = None,
+              gains: np.ndarray | None = None) -> float:
         """Steering command [rad] for error state ``x`` and scheduling vector ``theta``
         (``xi``: its convex coordinates from :meth:`schedule` of this step, which counted
-        the step; else computed and counted here)."""
+        the step; else computed and counted here; ``gains``: the step's blended gains,
+        :meth:`blended_gains`, default the curve gains)."""
         if xi is None:
             xi = self.schedule(theta)
-        delta = float(gain_dot(xi, self._gains, np.ascontiguousarray(x, dtype=np.float64)))
+        g = self._gains if gains is None else gains
+        delta = float(gain_dot(xi, g, np.ascontiguousarray(x, dtype=np.float64)))
         if not math.isfinite(delta):
             raise ParameterError("steering command", delta, "finite (check the state estimate)")
         if abs(delta) > self.steer_limit_rad:
@@ -136,9 +206,24 @@ def lateral_controller(controller_json: str | Path | dict, steer_limit_rad: floa
 
     data = read_controller_json(controller_json)
     sched = load_controller(data)
-    ff = data.get("feedforward")
     return ScheduledStateFeedback(sched, steer_limit_rad, design=getattr(sched, "design", ""),
-                                  feedforward=ff)
+                                  **design_loop_elements(data))
+
+
+def design_loop_elements(data: dict) -> dict:
+    """The loop elements a controller.json carries besides its gains, as
+    :class:`ScheduledStateFeedback` keywords: ``feedforward``, the ``gain_blend``'s
+    ``gains_gentle`` / ``blend_ay_mps2`` and ``yaw_observer`` (each None when absent)."""
+    gb = data.get("gain_blend")
+    out = {"feedforward": data.get("feedforward"), "yaw_observer": data.get("yaw_observer"),
+           "gains_gentle": None, "blend_ay_mps2": None}
+    if gb is not None:
+        if not isinstance(gb, dict) or "gains_gentle" not in gb or "ay_mps2" not in gb:
+            raise ParameterError("gain_blend", gb, "a table with gains_gentle and ay_mps2",
+                                 "controller.json")
+        out["gains_gentle"] = np.asarray(gb["gains_gentle"], float)
+        out["blend_ay_mps2"] = tuple(gb["ay_mps2"])
+    return out
 
 
 @dataclass(frozen=True)

@@ -24,9 +24,10 @@ from lpvlane.control.estimator import LS_INIT, lane_estimator_fuse
 from lpvlane.control.feedforward import (REF_SCHEDULED, REF_STEADY, curvature_at,
                                          curvature_and_rate, curvature_lowpass,
                                          feedforward_command, scheduled_lead)
-from lpvlane.control.lateral import gain_dot
+from lpvlane.control.lateral import blend_gains, blend_weight, gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
 from lpvlane.control.stiffness import stiffness_estimator_step
+from lpvlane.control.yaw_observer import yaw_observer_correction, yaw_observer_propagate
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
 from lpvlane.plant import _numba_cache  # noqa: F401  (cache stamps cover inlined kernels)
@@ -35,11 +36,12 @@ from lpvlane.road import _kernel as RK
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
  P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_DT_PLANT, P_WINDOW, P_LANE_BOUND,
  P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV, P_FF_TAU, P_FF_STEER_LAG,
- P_FF_LEAD) = range(22)
-N_PRM = 22
+ P_FF_LEAD, P_BLEND_LO, P_BLEND_HI) = range(24)
+N_PRM = 24
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
- Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF, Q_FF_REF) = range(15)
-N_IP = 15
+ Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF, Q_FF_REF, Q_BLEND,
+ Q_YAW_OBS) = range(17)
+N_IP = 17
 (W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T, W_KAPPA_FF, W_KAPPA_NOW,
  W_DKAPPA_NOW) = range(9)
 N_WS = 9
@@ -84,8 +86,9 @@ def _frame_index(t, prm):
 @numba.njit(cache=True, nogil=True)
 def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_hist,
              est_params, stf_state, stf_params, ff_coef, imu_noise, stiff_noise, mem_off,
-             mem_scale, mem_us, sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, xi, eta,
-             prof_s, prof_v, prof_a, pd_state, pd_params, xp, pp, tc, work, aux, dxs, log):
+             mem_scale, mem_us, sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, gains_gentle,
+             gk, yo_state, yo_params, xi, eta, prof_s, prof_v, prof_a, pd_state, pd_params, xp,
+             pp, tc, work, aux, dxs, log):
     """Run control steps until the road end, the step limit, an error or a request.
 
     Returns an ``R_*`` code; ``wi[I_K]`` is the step it stopped at (for ``R_NEED_NOISE`` /
@@ -237,6 +240,9 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         dkappa_now = 0.0
         for i in range(5):
             ff_out[i] = 0.0
+        for p in range(n_v):
+            for i in range(4):
+                gk[p, i] = gains[p, i]
         if ip[Q_FF] != 0:
             ref_mode = ip[Q_FF_REF]
             if held[RK.F_VALID] != 0.0:
@@ -244,18 +250,22 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                           prm[P_FF_MAXPREV])
                 kappa_ff = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                         held[RK.F_C0 + 3], xpv)
+            kappa_ff = curvature_lowpass(ws[W_KAPPA_FF], kappa_ff, dt, prm[P_FF_TAU])
+            ws[W_KAPPA_FF] = kappa_ff
+            if ip[Q_BLEND] != 0:
+                blend_gains(gains, gains_gentle,
+                            blend_weight(vx, kappa_ff, prm[P_BLEND_LO], prm[P_BLEND_HI]), gk)
+            if held[RK.F_VALID] != 0.0:
                 if ref_mode != REF_STEADY:
                     lead = prm[P_FF_LEAD]
                     if ref_mode == REF_SCHEDULED:
-                        lead = scheduled_lead(ff_coef, theta, xi, gains, lk, prm[P_FF_PREVIEW],
+                        lead = scheduled_lead(ff_coef, theta, xi, gk, lk, prm[P_FF_PREVIEW],
                                               prm[P_FF_LEAD])
                     xnow = min(vx * (prm[P_TAU_ASSUMED] + prm[P_FF_TAU] + lead),
                                prm[P_FF_MAXPREV])
                     kappa_now, dkappa_now = curvature_and_rate(
                         held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2], held[RK.F_C0 + 3],
                         xnow, vx)
-            kappa_ff = curvature_lowpass(ws[W_KAPPA_FF], kappa_ff, dt, prm[P_FF_TAU])
-            ws[W_KAPPA_FF] = kappa_ff
             if ref_mode != REF_STEADY:
                 kappa_now = curvature_lowpass(ws[W_KAPPA_NOW], kappa_now, dt, prm[P_FF_TAU])
                 ws[W_KAPPA_NOW] = kappa_now
@@ -267,8 +277,8 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 wi[I_FF_SINGULAR] += 1
         for i in range(4):
             xd[i] = xc[i] - ff_out[i]
-        delta = gain_dot(xi, gains, xd)
-        kx_ss = gain_dot(xi, gains, ff_out[:4])
+        delta = gain_dot(xi, gk, xd)
+        kx_ss = gain_dot(xi, gk, ff_out[:4])
         if not math.isfinite(delta):
             ws[W_STEER] = delta
             wi[I_K] = k
@@ -277,6 +287,8 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         if abs(delta) > lim:
             wi[I_SAT] += 1
             delta = math.copysign(lim, delta)
+        if ip[Q_YAW_OBS] != 0:
+            delta = delta + yaw_observer_correction(yo_state, yo_params, theta, xc[3], dt)
         steer_ff = 0.0
         if ip[Q_FF] != 0:
             delta = delta + ff_out[4]
@@ -284,6 +296,8 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 wi[I_FF_SAT] += 1
                 delta = math.copysign(lim, delta)
             steer_ff = ff_out[4] - kx_ss
+        if ip[Q_YAW_OBS] != 0:
+            yaw_observer_propagate(yo_state, yo_params, theta, delta, dt)
         # --- speed profile and PD ------------------------------------------------------------
         if ip[Q_SPEED_CONTROL] != 0:
             v_des = interp_scalar(s_m, prof_s, prof_v)

@@ -46,6 +46,8 @@ from lpvlane.control.feedforward import (REF_SCHEDULED, CurvatureFeedforward,
                                          FeedforwardSettings, resolve_reference,
                                          scheduled_lead)
 from lpvlane.control.lateral import ScheduledStateFeedback
+from lpvlane.control.yaw_observer import (yaw_observer_correction, yaw_observer_params,
+                                          yaw_observer_propagate, yaw_observer_state)
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
 from lpvlane.control.stiffness import StiffnessEstimator, StiffnessSettings, nominal_axle_stiffness
 from lpvlane.errors import LpvlaneError, ParameterError, SimulationError
@@ -78,6 +80,9 @@ class ClosedLoopSettings:
         turns it off).
     feedforward_tuning : preview of the feed-forward curvature and the reference of the
         feedback (``steady`` / ``current`` / ``inverse``, :mod:`lpvlane.control.feedforward`).
+    yaw_observer : ``"design"`` (default: run the controller's own yaw-rate disturbance
+        observer, controller.json ``yaw_observer``, if it has one;
+        :mod:`lpvlane.control.yaw_observer`) or ``"off"``.
     latency_compensation : propagate delayed camera frames to the current time (default on; it
         acts only when the assumed latency is > 0).
     assumed_latency_s : latency the estimator assumes [s], [0, 1], or None for the camera's
@@ -108,6 +113,7 @@ class ClosedLoopSettings:
     stiffness_noise_rel: float = 0.0
     feedforward: bool = True
     feedforward_tuning: FeedforwardSettings = field(default_factory=FeedforwardSettings)
+    yaw_observer: str = "design"
     latency_compensation: bool = True
     assumed_latency_s: float | None = None
     lane_bound_m: float = 5.0
@@ -132,6 +138,7 @@ class ClosedLoopSettings:
         check_range("max_duration_s", self.max_duration_s, 0.0, 3600.0, low_open=True, context=c)
         check_range("end_margin_m", self.end_margin_m, 0.0, 200.0, context=c)
         check_choice("scheduling", self.scheduling, SCHEDULING_MODES, context=c)
+        check_choice("yaw_observer", self.yaw_observer, ("design", "off"), context=c)
         for nm in ("use_true_state", "feedforward", "latency_compensation", "speed_control"):
             if not isinstance(getattr(self, nm), bool):
                 raise ParameterError(nm, getattr(self, nm), "true or false", c)
@@ -186,6 +193,15 @@ def _lookahead_truth(road, x: float, y: float, psi: float, lookahead_m: float,
     pr = road.project_fast(px, py, psi, s_hint + lookahead_m)
     return pr.lateral_m, pr.heading_error_rad
 
+
+
+def yaw_observer_of(lateral, vehicle: VehicleParams, settings: "ClosedLoopSettings"):
+    """``(state, params)`` of the controller's own yaw-rate observer for this run, or None
+    (no observer in its controller.json, or ``settings.yaw_observer = "off"``). Both loops."""
+    entry = getattr(lateral, "yaw_observer", None)
+    if entry is None or settings.yaw_observer == "off":
+        return None
+    return yaw_observer_state(), yaw_observer_params(vehicle, entry)
 
 def simulate(
     vehicle: VehicleParams,
@@ -259,6 +275,7 @@ def simulate(
           if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
     gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
+    yo = yaw_observer_of(lateral, vehicle, st)
     ff_saturations = 0
     x_ss = np.zeros(4)
     d_ss = 0.0
@@ -327,25 +344,31 @@ def simulate(
                     cr *= 1.0 + st.stiffness_noise_rel * rng.standard_normal()
             theta = np.array([vx, cf, cf / vx, cr, cr / vx])
             xi = lateral.schedule(theta)
+            gk = gains
             if ff is not None:
                 kappa_ff = ff.preview_curvature(frame, vx, dt)
+                gk = lateral.blended_gains(lateral.blend_weight(vx, kappa_ff))
                 lead = None
                 if ff.settings.reference_mode == REF_SCHEDULED and frame is not None \
                         and frame.valid:
-                    lead = scheduled_lead(ff.coef, theta, xi, gains, lk,
+                    lead = scheduled_lead(ff.coef, theta, xi, gk, lk,
                                           ff.settings.preview_s, ff.settings.reference_lead())
                 kappa_now, dkappa_now = ff.current_curvature(frame, vx, dt, lead)
                 x_ss, d_ss = ff.reference(theta, kappa_ff, kappa_now, dkappa_now)
-            steer = lateral.steer(x_ctrl - x_ss, theta, xi=xi)
+            steer = lateral.steer(x_ctrl - x_ss, theta, xi=xi, gains=gk)
+            if yo is not None:
+                steer += yaw_observer_correction(yo[0], yo[1], theta, float(x_ctrl[3]), dt)
             if ff is not None:
                 steer_fb = steer
                 steer = steer_fb + d_ss
                 if abs(steer) > steer_limit:
                     ff_saturations += 1
                     steer = math.copysign(steer_limit, steer)
-                steer_ff = d_ss - float(lateral.last_xi @ gains @ x_ss)
+                steer_ff = d_ss - float(lateral.last_xi @ gk @ x_ss)
             else:
                 steer_ff = 0.0
+            if yo is not None:
+                yaw_observer_propagate(yo[0], yo[1], theta, steer, dt)
 
             if st.speed_control:
                 v_des, a_des = profile.at(pr.s_m)

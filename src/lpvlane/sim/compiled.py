@@ -146,7 +146,7 @@ SUPPORTED_SETTINGS: frozenset[str] = frozenset((
     "stiffness_noise_rel", "feedforward", "feedforward_tuning", "latency_compensation",
     "assumed_latency_s", "lane_bound_m", "camera_timeout_s", "speed_control", "speed_plan",
     "speed_pd", "plant", "initial_offset_m", "lane_width_m", "max_duration_s", "end_margin_m",
-    "seed"))
+    "seed", "yaw_observer"))
 
 
 def unsupported_reason(road, lateral, settings) -> str | None:
@@ -212,7 +212,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     SimulationError
         As the Python loop; ``exc.result`` holds the log up to the failure.
     """
-    from lpvlane.sim.closed_loop import LOG_COLUMNS, _estimation_meta, assumed_latency_s
+    from lpvlane.sim.closed_loop import (LOG_COLUMNS, _estimation_meta, assumed_latency_s,
+                                         yaw_observer_of)
 
     # reference = "design" -> the controller's own (as simulate() does; idempotent), so direct
     # callers get the same concrete mode as both engines behind simulate()
@@ -308,6 +309,14 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     xi = np.ones(n_v)
     eta = np.zeros(m_us.shape[1])
     gains = np.ascontiguousarray(lateral._gains, float)
+    gains_gentle = np.ascontiguousarray(lateral._gains_gentle, float)
+    gk = gains.copy()
+    if lateral.blend_ay_mps2 is not None:
+        ip[LK.Q_BLEND] = 1
+        prm[LK.P_BLEND_LO], prm[LK.P_BLEND_HI] = lateral.blend_ay_mps2
+    yo = yaw_observer_of(lateral, vehicle, st)
+    ip[LK.Q_YAW_OBS] = int(yo is not None)
+    yo_state, yo_params = yo if yo is not None else (np.zeros(1), np.zeros(1))
     outside0 = int(getattr(lateral.scheduler, "outside_count", 0))
     geo = road.kernel_data()
 
@@ -316,7 +325,8 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
         code = LK.run_loop(
             prm, ip, ws, wi, geo, offsets, noise, poses, held, est.state, est.hist, est.params,
             stiff.state, stiff.params, ff_coef, imu_noise, stiff_noise, m_off, m_scale, m_us,
-            sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, xi, eta, profile.s_m,
+            sx_t, sx_q, sx_v, bx_lo, bx_inv, bx_bits, gains, gains_gentle, gk, yo_state,
+            yo_params, xi, eta, profile.s_m,
             profile.speed_mps, profile.accel_mps2, pd.state, pd.params,
             plant._x, plant._p, plant._c, plant._work, plant._aux, plant._dx, log)
         if code == LK.R_NEED_NOISE:

@@ -524,6 +524,20 @@ def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_
                               "input_weight": si.cost_input_weight, "redesigns": i,
                               "target_met": bool(ok)}
     d.extra["feedforward"] = design_feedforward(s)
+    rec = d.extra.pop("gain_blend_record", None)
+    if rec is not None:
+        if rec.get("applied"):
+            gg = np.asarray(rec["gains_gentle"], float).reshape(-1, 4)
+            if not meets_compensated_target(A, B, E, gg, s):
+                rec.update(applied=False, status="the gentle gains miss the compensated "
+                           f"latency target {s.compensated_target_s:g} s; not blended")
+        d.extra["gain_blend"] = rec if rec.get("applied") else None
+        d.extra["gain_blend_status"] = rec
+    if s.robust_yaw_observer_gain is not None:
+        d.extra["yaw_observer"] = {
+            "gain": s.robust_yaw_observer_gain, "dead_band_rel": s.robust_yaw_observer_dead_band,
+            "tau_s": s.robust_yaw_observer_tau_s,
+            "basis": "SynthesisSettings.robust_yaw_observer_* (docs/synthesis.md section 15)"}
     return d
 
 
@@ -564,16 +578,18 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
     d.extra["stiffness_set"] = sps
     d.extra["stiffness_report"] = product_report
     if floor is not None:
-        d.extra["share_floor"] = floor
+        d.extra["gain_blend_record"] = floor
     return d
 
 
 def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, reduction: dict,
                        theta_data) -> tuple[dict, dict]:
-    """The feed-forward-share floor (:mod:`lpvlane.synthesis.share_floor`) on a certified
-    product-set solve: the reshaped gains with their new P, tau if they pass the same numpy
-    re-checks as the first solve (P-form conditions over the stiffness product set, gain
-    bound, initial set), else the first solve with the reason recorded."""
+    """The gentle-road gain set (:mod:`lpvlane.synthesis.share_floor`) of a certified
+    product-set solve: e_yL gains shaped to the feed-forward-share floor, and ONE new P, tau
+    for the design's gains and the shaped ones, so that the loop may blend them by the
+    previewed lateral acceleration. Returns the solve with the common P (gains unchanged)
+    and the ``gain_blend`` record, or the first solve and a record with ``applied = False``
+    and the reason."""
     from lpvlane.synthesis.certificate import check_constraints
     from lpvlane.synthesis.residual import certify_product
     from lpvlane.synthesis.share_floor import share_floor_gains, share_points
@@ -585,7 +601,8 @@ def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, red
     th = np.atleast_2d(np.asarray(theta_data, float))
     lo, hi = s.robust_share_speed_mps
     th = th[(th[:, 0] >= lo) & (th[:, 0] <= hi)]
-    rec = {"rho_min": float(s.robust_share_min), "speed_mps": [lo, hi], "applied": False}
+    rec = {"rho_min": float(s.robust_share_min), "speed_mps": [lo, hi],
+           "ay_mps2": list(s.robust_share_ay_mps2), "applied": False}
     if th.shape[0] == 0:
         rec["status"] = f"no data point in the speed band {lo:g}-{hi:g} m/s"
         return res, rec
@@ -604,17 +621,22 @@ def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, red
     if cert is None:
         return res, rec
     p_new, tau_new, _ = cert
-    rep = certify_product(sps, A, B, fl.gains, p_new, tau_new, s.alpha, res["gamma"],
-                          state_scale=d, margin=s.certificate_margin, min_eig_p=s.min_eig_p)
-    nums, reasons = check_constraints(p_new, fl.gains, d, s.gain_bound_rad)
-    if not rep.certified or reasons:
-        rec["status"] = "numpy re-check failed: " + "; ".join(list(rep.reasons) + reasons)
+    reasons = []
+    reps = {}
+    for name, g in (("curve", res["gains"]), ("gentle", fl.gains)):
+        reps[name] = certify_product(sps, A, B, g, p_new, tau_new, s.alpha, res["gamma"],
+                                     state_scale=d, margin=s.certificate_margin,
+                                     min_eig_p=s.min_eig_p)
+        nums, why = check_constraints(p_new, g, d, s.gain_bound_rad)
+        reasons += [f"{name} gains: {x}" for x in list(reps[name].reasons) + why]
+    if reasons:
+        rec["status"] = "numpy re-check failed: " + "; ".join(reasons)
         return res, rec
     rec["applied"] = True
-    rec["gains_before"] = np.asarray(res["gains"], float).reshape(-1, 4).tolist()
-    rec["objective_value_before"] = res.get("objective_value")
-    return dict(res, gains=fl.gains, P=p_new, tau=float(tau_new), report=rep,
-                constraints=nums), rec
+    rec["gains_gentle"] = np.asarray(fl.gains, float).tolist()
+    rec["P_before"] = np.asarray(res["P"], float).tolist()
+    return dict(res, P=p_new, tau=float(tau_new), report=reps["curve"],
+                constraints=check_constraints(p_new, res["gains"], d, s.gain_bound_rad)[0]), rec
 
 
 def design_feedforward(s: SynthesisSettings) -> dict:

@@ -188,8 +188,10 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         out["l2_gain"] = extra["l2_gain"]
     if extra.get("feedforward") is not None:  # the design's own feed-forward reference
         out["feedforward"] = extra["feedforward"]
-    if extra.get("share_floor") is not None:  # optional gain reshaping (synthesis.share_floor)
-        out["share_floor"] = extra["share_floor"]
+    if extra.get("gain_blend") is not None:  # gentle-road gains (synthesis.share_floor)
+        out["gain_blend"] = extra["gain_blend"]
+    if extra.get("yaw_observer") is not None:  # the design's yaw-rate observer (control/)
+        out["yaw_observer"] = extra["yaw_observer"]
     sps, srep = extra.get("stiffness_set"), extra.get("stiffness_report")
     if sps is not None and srep is not None:  # issue #10: stiffness-uncertainty product set
         out["stiffness_uncertainty"] = dict(sps.to_dict(), max_eig_phi=srep.max_eig_phi,
@@ -576,6 +578,70 @@ def _stiffness_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
 
 
 register_recheck("stiffness uncertainty", "stiffness_uncertainty", _stiffness_check)
+
+
+def _gain_blend_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The second (gentle-road) gain set of a blended design: shape and band, then the same
+    Phi conditions (every vertex, and every stiffness-set vertex when the file has one), gain
+    bound and initial set with the file's P, tau, alpha, gamma: both gain sets share P, so
+    every blend of them is certified for any time variation of the blend weight."""
+    from lpvlane.synthesis.certificate import check_constraints
+    from lpvlane.synthesis.residual import certify_product
+    from lpvlane.synthesis.stiffness_set import StiffnessProductSet
+
+    d = ctx.data
+    gb = d["gain_blend"]
+    if not isinstance(gb, dict) or "gains_gentle" not in gb or "ay_mps2" not in gb:
+        return ["gain_blend: allowed a table with gains_gentle (P x 1 x 4) and ay_mps2 [lo, hi]"]
+    try:
+        gg = np.array(gb["gains_gentle"], float).reshape(ctx.gains.shape)
+        lo, hi = (float(v) for v in gb["ay_mps2"])
+    except (TypeError, ValueError) as exc:
+        return [f"gain_blend: {exc}; allowed: gains_gentle of shape {ctx.gains.shape}, "
+                "ay_mps2 = [lo, hi]"]
+    out = []
+    if not np.all(np.isfinite(gg)):
+        out.append("gain_blend.gains_gentle has non-finite entries")
+    if not (0.0 <= lo < hi <= 100.0):
+        out.append(f"gain_blend.ay_mps2 = [{lo:g}, {hi:g}]; allowed: 0 <= lo < hi <= 100 m/s^2")
+    if out:
+        return out
+    r = certify(ctx.A, ctx.B, gg, ctx.P, float(d["tau"]), float(d["alpha"]), float(d["gamma"]),
+                state_scale=ctx.state_scale, margin=VERIFY_MARGIN, min_eig_p=VERIFY_MIN_EIG_P)
+    out += [f"gain_blend (gentle gains): {x}" for x in r.reasons]
+    if d.get("stiffness_uncertainty") is not None:
+        try:
+            sps = StiffnessProductSet.from_controller(d)
+        except (LpvlaneError, KeyError, TypeError, ValueError) as exc:
+            return out + [f"gain_blend: stiffness_uncertainty: {exc}"]
+        if sps is not None:
+            a, b, _ = ctx.models(sps.vertices_theta)
+            r2 = certify_product(sps, a, b, gg, ctx.P, float(d["tau"]), float(d["alpha"]),
+                                 float(d["gamma"]), state_scale=ctx.state_scale,
+                                 margin=VERIFY_MARGIN, min_eig_p=VERIFY_MIN_EIG_P)
+            out += [f"gain_blend (gentle gains), stiffness product set: {x}" for x in r2.reasons]
+    bound = (d.get("settings") or {}).get("gain_bound_rad")
+    if isinstance(bound, (int, float)) and 0 < float(bound) <= 1.5:
+        _, reasons = check_constraints(ctx.P, gg, ctx.state_scale, float(bound))
+        out += [f"gain_blend (gentle gains): {x}" for x in reasons]
+    return out
+
+
+register_recheck("gain blend", "gain_blend", _gain_blend_check)
+
+
+def _yaw_observer_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
+    """The design's yaw-rate observer entry: known keys, values in range."""
+    from lpvlane.synthesis.ffloop import check_yaw_observer_entry
+
+    try:
+        check_yaw_observer_entry(ctx.data["yaw_observer"])
+    except LpvlaneError as exc:
+        return [str(exc)]
+    return []
+
+
+register_recheck("yaw observer", "yaw_observer", _yaw_observer_check)
 
 
 def verify_controller_json(path_or_dict: str | Path | dict, margin: float | None = None,

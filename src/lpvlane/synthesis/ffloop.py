@@ -297,3 +297,27 @@ def design_reference(entry: object, context: str = "controller.json") -> tuple[s
         raise ParameterError("feedforward.reference_lead_s", lead, "a number in [0, 1] s", context)
     check_range("feedforward.reference_lead_s", float(lead), 0.0, 1.0, context=context)
     return str(ref), float(lead)
+
+
+#: Keys of a controller.json ``yaw_observer`` entry (:mod:`lpvlane.control.yaw_observer`) and
+#: their allowed ranges.
+YAW_OBSERVER_RANGES = {"gain": (0.0, 10.0), "dead_band_rel": (0.0, 1.0), "tau_s": (0.01, 5.0)}
+
+
+def check_yaw_observer_entry(entry: object, context: str = "controller.json") -> dict:
+    """The validated ``yaw_observer`` entry ``{"gain", "dead_band_rel", "tau_s"}`` (plus an
+    optional ``basis`` note); bad entries are a one-line :class:`ParameterError`."""
+    if not isinstance(entry, dict):
+        raise ParameterError("yaw_observer", entry,
+                             f"a table with keys {sorted(YAW_OBSERVER_RANGES)}", context)
+    extra = sorted(set(entry) - set(YAW_OBSERVER_RANGES) - {"basis"})
+    if extra:
+        raise ParameterError(f"yaw_observer.{extra[0]}", entry[extra[0]],
+                             f"keys {sorted(YAW_OBSERVER_RANGES)} (and basis)", context)
+    out = {}
+    for k, (lo, hi) in YAW_OBSERVER_RANGES.items():
+        v = entry.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ParameterError(f"yaw_observer.{k}", v, f"a number in [{lo:g}, {hi:g}]", context)
+        out[k] = check_range(f"yaw_observer.{k}", float(v), lo, hi, context=context)
+    return out

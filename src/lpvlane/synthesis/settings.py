@@ -190,18 +190,27 @@ class SynthesisSettings:
         choice (docs/synthesis.md section 13), checked in session 11 on 6 noisy scenarios of
         the standard and a held-out suite (section 14).
     robust_share_min : float or None
-        Feed-forward-share floor of ``lpv-reduced-robust`` [-], [-1, 1], or None (default:
-        off): after the guaranteed-cost solve the e_yL gains are moved the least (scaled state)
-        such that ``rho = (d1 - K x1) / d1`` is at least this at every operating point of the
-        data with a speed in ``robust_share_speed_mps``, and certified anew (new P, tau; same
-        alpha, gamma, stiffness set, gain bound; :mod:`lpvlane.synthesis.share_floor`). A
-        performance option, not the default: on the standard suite (BMW, 0.3 in 15-25 m/s)
-        the geometric-mean RMS e_y ratio to the best baseline drops 0.73 -> 0.63 while the
-        softer-tyre scenarios get worse (docs/synthesis.md section 15).
+        Gentle-road gains of ``lpv-reduced-robust`` [-], [-1, 1], or None (off): after the
+        guaranteed-cost solve, a second gain set whose e_yL gains are moved the least (scaled
+        state, toward zero) such that the feed-forward's share of the steady steer
+        ``rho = (d1 - K x1) / d1`` is at least this at every data point with a speed in
+        ``robust_share_speed_mps``; ONE new P, tau certifies both sets (same alpha, gamma,
+        stiffness set, gain bound; :mod:`lpvlane.synthesis.share_floor`), so the loop may blend
+        them by the previewed lateral acceleration (``robust_share_ay_mps2``). Stored in
+        controller.json ``gain_blend`` and re-checked by ``lpvlane verify``.
     robust_share_speed_mps : (float, float)
         Speed band [m/s] of the data points that carry the floor, ``0 <= low < high <= 100``.
         Default (15, 25): where the robust design's ``rho`` crosses zero (BMW data: -0.02 at
         16-18 m/s; -1.0 at 9 m/s, where the design wins with it, and > 1 above 24 m/s).
+    robust_share_ay_mps2 : (float, float)
+        Blend band [m/s^2] of the previewed lateral acceleration ``V^2 |kappa_p|``: the gentle
+        gains below ``low``, the design's above ``high``, linear between (``0 <= low < high
+        <= 100``). Default (1.0, 1.8).
+    robust_yaw_observer_gain : float or None
+        Yaw-rate disturbance observer stored with ``lpv-reduced-robust`` (controller.json
+        ``yaw_observer``, :mod:`lpvlane.control.yaw_observer`), [0, 10], or None (none).
+    robust_yaw_observer_dead_band, robust_yaw_observer_tau_s : float
+        Its dead band relative to the yaw rate [0, 1] and filter time constant [s], [0.01, 5].
     """
 
     alpha: float = 0.5
@@ -241,8 +250,12 @@ class SynthesisSettings:
     camera_noise_m: float = 0.0
     robust_noise_min_m: float = 0.01
     robust_noise_de_y_scale_mps: float = 5.0
-    robust_share_min: float | None = None
+    robust_share_min: float | None = 0.3
     robust_share_speed_mps: tuple[float, float] = (15.0, 25.0)
+    robust_share_ay_mps2: tuple[float, float] = (1.0, 1.8)
+    robust_yaw_observer_gain: float | None = 2.5
+    robust_yaw_observer_dead_band: float = 0.02
+    robust_yaw_observer_tau_s: float = 0.3
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -314,13 +327,22 @@ class SynthesisSettings:
                     low_open=True, context=ctx)
         if self.robust_share_min is not None:
             check_range("robust_share_min", self.robust_share_min, -1.0, 1.0, context=ctx)
-        band = self.robust_share_speed_mps
-        if (not isinstance(band, (tuple, list)) or len(band) != 2
-                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
-                or not (0.0 <= band[0] < band[1] <= 100.0)):
-            raise ParameterError("robust_share_speed_mps", band,
-                                 "two speeds [m/s] with 0 <= low < high <= 100", ctx)
-        object.__setattr__(self, "robust_share_speed_mps", (float(band[0]), float(band[1])))
+        for name, what in (("robust_share_speed_mps", "speeds [m/s]"),
+                           ("robust_share_ay_mps2", "accelerations [m/s^2]")):
+            band = getattr(self, name)
+            if (not isinstance(band, (tuple, list)) or len(band) != 2
+                    or not all(isinstance(b, (int, float)) and not isinstance(b, bool)
+                               for b in band)
+                    or not (0.0 <= band[0] < band[1] <= 100.0)):
+                raise ParameterError(name, band, f"two {what} with 0 <= low < high <= 100", ctx)
+            object.__setattr__(self, name, (float(band[0]), float(band[1])))
+        if self.robust_yaw_observer_gain is not None:
+            check_range("robust_yaw_observer_gain", self.robust_yaw_observer_gain, 0.0, 10.0,
+                        context=ctx)
+        check_range("robust_yaw_observer_dead_band", self.robust_yaw_observer_dead_band, 0.0,
+                    1.0, context=ctx)
+        check_range("robust_yaw_observer_tau_s", self.robust_yaw_observer_tau_s, 0.01, 5.0,
+                    context=ctx)
 
     def noise_aware(self) -> bool:
         """True if the robust designs are for a noisy camera (``camera_noise_m >=

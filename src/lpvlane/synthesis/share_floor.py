@@ -127,19 +127,18 @@ def share_floor_gains(A: np.ndarray, B: np.ndarray, gains: np.ndarray, *, alpha:
                       gain_index: np.ndarray, pairs: list[tuple[int, int]], xi: np.ndarray,
                       x1: np.ndarray, d1: np.ndarray, rho_min: float,
                       solvers=("CLARABEL", "SCS"), margin: float = 1e-9,
-                      bisection_steps: int = 6) -> tuple[ShareFloorResult, tuple | None]:
-    """Shape the gains (:func:`shaped_gains`), then find a new ``P``, ``tau`` for them at the
-    same ``alpha``, ``gamma`` over the same vertex set and pairs, with the same gain bound and
-    initial-set normalisation (:func:`lpvlane.synthesis.baselines.analysis_certificate`).
+                      bisection_steps: int = 6, with_first: bool = True
+                      ) -> tuple[ShareFloorResult, tuple | None]:
+    """Shape the gains (:func:`shaped_gains`), then find a new ``P``, ``tau`` for them (and,
+    with ``with_first``, for the first gains too: ONE P for both sets, so that any blend of
+    them is certified) at the same ``alpha``, ``gamma`` over the same vertex set and pairs,
+    with the same gain bound and initial-set normalisation (:func:`common_certificate`).
     When the shaped gains cannot be certified, the largest certifiable step
     ``K0 + t (K_shaped - K0)`` is taken (bisection on ``t``).
 
     Returns ``(result, (P, tau, report))``; the second item is None when the gains are
     unchanged (floor already met, QP infeasible, or not even a small step certifiable).
     """
-    from lpvlane.errors import InfeasibleError
-    from lpvlane.synthesis.baselines import analysis_certificate
-
     d = np.asarray(state_scale, float)
     n = d.size
     g0 = np.asarray(gains, float).reshape(-1, n)
@@ -160,14 +159,11 @@ def share_floor_gains(A: np.ndarray, B: np.ndarray, gains: np.ndarray, *, alpha:
         return unchanged(f"shaping infeasible ({status})")
 
     def certified(k: np.ndarray):
-        try:
-            _, p, tau, rep = analysis_certificate(
-                A, B, k.reshape(npv, 1, n), state_scale=d, gamma=gamma, alpha_hi=alpha,
-                margin=margin, pairs=pairs, gain_index=gain_index, gain_bound=gain_bound_rad,
-                search=False)
-        except InfeasibleError:
-            return None
-        return (p, tau, rep) if rep.certified else None
+        sets = [g0.reshape(npv, 1, n), k.reshape(npv, 1, n)] if with_first else \
+            [k.reshape(npv, 1, n)]
+        return common_certificate(A, B, sets, alpha=alpha, gamma=gamma, state_scale=d,
+                                  gain_bound_rad=gain_bound_rad, gain_index=gain_index,
+                                  pairs=pairs, margin=margin)
 
     t_ok, cert = 0.0, certified(target)
     if cert is not None:
@@ -192,3 +188,91 @@ def share_floor_gains(A: np.ndarray, B: np.ndarray, gains: np.ndarray, *, alpha:
                            status="certified" if t_ok == 1.0 else f"certified step t = {t_ok:.3g}",
                            **base)
     return res, cert
+
+
+def common_certificate(A: np.ndarray, B: np.ndarray, gain_sets: list[np.ndarray], *,
+                       alpha: float, gamma: float, state_scale: np.ndarray,
+                       gain_bound_rad: float | None, gain_index: np.ndarray,
+                       pairs: list[tuple[int, int]], margin: float = 1e-9, settings=None):
+    """One ``P``, ``tau`` for which every gain set (each (P, 1, n), closed as in
+    :func:`lpvlane.synthesis.certificate.certify` with ``gain_index`` and ``pairs``) meets the
+    P-form conditions at ``alpha``, ``gamma``, with the gain bound and the initial set:
+    ``(P, tau, report)`` or None.
+
+    Why one P suffices for a blend: with the blend weight ``b(t)`` in [0, 1],
+    ``A(xi) + B(xi) (b K_1(xi) + (1 - b) K_2(xi))`` is affine in ``b`` for every ``xi``, so the
+    conditions at ``b = 0`` and ``b = 1`` with a common P hold for every ``b``, however fast it
+    varies.
+
+    How: the synthesis LMIs of :func:`lpvlane.synthesis.lmi.build_problem` (feasibility
+    objective, scaled state, ``Q >= I``, gain bound) over the vertex set repeated once per gain
+    set, with ``Y_g = K~_g Q`` imposed (fixed gains make the Q form an analysis LMI in ``Q``
+    and ``sigma``); ``P~ = Q^-1``, ``tau = 1 / sigma``, then the numpy certificate of every set.
+    Built from the same affine-coefficient blocks as the synthesis (compiles in a fraction of
+    the time of a generic CVXPY formulation).
+    """
+    import warnings as _w
+
+    from lpvlane.errors import SolverFailure
+    from lpvlane.synthesis.certificate import certify, check_constraints
+    from lpvlane.synthesis.design import scale_models
+    from lpvlane.synthesis.lmi import _sym_basis, build_problem
+    from lpvlane.synthesis.settings import SynthesisSettings
+
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    d = np.asarray(state_scale, float)
+    n = d.size
+    nv = A.shape[0]
+    gi = np.asarray(gain_index, int)
+    n_g = int(gi.max()) + 1
+    ns = len(gain_sets)
+    a_all = np.concatenate([A] * ns)
+    b_all = np.concatenate([B] * ns)
+    e_all = np.zeros((a_all.shape[0], n, 2))
+    gi_all = np.concatenate([gi + j * n_g for j in range(ns)])
+    pr_all = [(i + j * nv, k + j * nv) for j in range(ns) for i, k in pairs]
+    k_all = np.concatenate([np.asarray(g, float).reshape(n_g, -1) for g in gain_sets])
+    s = (settings or SynthesisSettings()).replace(
+        alpha=float(alpha), gamma=float(gamma), state_scale=tuple(d),
+        gain_bound_rad=gain_bound_rad, objective="feasibility")
+    As, Bs, _ = scale_models(a_all, b_all, e_all, d)
+    prob = build_problem(As, Bs, np.zeros_like(e_all), s, objective="feasibility",
+                         gain_index=gi_all, pairs=pr_all)
+    lay = prob.layout
+    basis = _sym_basis(n)                                   # Q = sum_b z_b S_b
+    ks = k_all * d[None, :]                                 # K~ = K D
+    cons = list(prob.problem.constraints)
+    for g in range(k_all.shape[0]):
+        # Y_g = K~_g Q: row vector, linear in the Q part of z
+        m = np.stack([ks[g] @ basis[b] for b in range(lay.nq)], axis=1)  # (n, nq)
+        cons.append(prob.z[lay.nq + g * n: lay.nq + (g + 1) * n] == m @ prob.z[:lay.nq])
+    problem = cp.Problem(prob.problem.objective, cons)
+    prob.alpha.value, prob.gamma.value = float(alpha), float(gamma)
+    for solver in s.solvers:
+        try:
+            with _w.catch_warnings():
+                _w.simplefilter("ignore")
+                problem.solve(solver=solver)
+        except (cp.SolverError, ValueError, ZeroDivisionError, SolverFailure):
+            continue
+        if problem.status in ("optimal", "optimal_inaccurate") and prob.z.value is not None:
+            break
+    else:
+        return None
+    if problem.status not in ("optimal", "optimal_inaccurate") or prob.z.value is None:
+        return None
+    q, _, sig, _ = lay.unpack(np.asarray(prob.z.value, float)[None])
+    ps = np.linalg.inv(0.5 * (q[0] + q[0].T))
+    p = ps / d[:, None] / d[None, :]
+    tau = 1.0 / max(float(sig[0]), 1e-300)
+    rep = None
+    for g_set in gain_sets:
+        r = certify(A, B, np.asarray(g_set, float).reshape(n_g, 1, n), p, tau, alpha, gamma,
+                    state_scale=d, margin=margin, gain_index=gi, pairs=pairs)
+        _, why = check_constraints(p, np.asarray(g_set, float).reshape(n_g, 1, n), d,
+                                   gain_bound_rad)
+        if not r.certified or why:
+            return None
+        rep = rep or r
+    return p, tau, rep

@@ -1,0 +1,64 @@
+"""Yaw-rate disturbance observer (control/yaw_observer.py): silent on its own model, steers
+more for a plant with softer tyres, dead band, entry validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lpvlane.control.yaw_observer import (YO_R, yaw_observer_correction, yaw_observer_params,
+                                          yaw_observer_propagate, yaw_observer_state)
+from lpvlane.errors import ParameterError
+from lpvlane.synthesis.ffloop import check_yaw_observer_entry
+from lpvlane.vehicle import load_vehicle
+
+VEH = load_vehicle("bmw_320i")
+ENTRY = {"gain": 1.0, "dead_band_rel": 0.0, "tau_s": 0.3}
+THETA = np.array([20.0, 1.2e5, 1.2e5 / 20.0, 1.3e5, 1.3e5 / 20.0])
+
+
+def _run(plant_scale: float, entry=ENTRY, steps=400, steer=0.02):
+    """Steer step: the 'plant' is the observer's own model with the stiffness scaled."""
+    p = yaw_observer_params(VEH, entry)
+    obs, plant = yaw_observer_state(), yaw_observer_state()
+    th_plant = THETA.copy()
+    th_plant[1:] *= plant_scale
+    du = []
+    for _ in range(steps):
+        du.append(yaw_observer_correction(obs, p, THETA, plant[YO_R], 0.01))
+        cmd = steer + du[-1]
+        yaw_observer_propagate(obs, p, THETA, cmd, 0.01)
+        yaw_observer_propagate(plant, p, th_plant, cmd, 0.01)
+    return np.array(du), obs, plant
+
+
+def test_silent_on_its_own_model():
+    du, obs, plant = _run(1.0)
+    assert np.max(np.abs(du)) < 1e-12
+    assert obs[YO_R] == pytest.approx(plant[YO_R], abs=1e-12) and plant[YO_R] > 0
+
+
+def test_softer_plant_gets_more_steer_and_its_yaw_rate_back():
+    du, obs, plant = _run(0.8, entry={"gain": 1.0, "dead_band_rel": 0.0, "tau_s": 0.1},
+                          steps=800)
+    _, _, plant_off = _run(0.8, entry={"gain": 0.0, "dead_band_rel": 0.0, "tau_s": 0.1},
+                           steps=800)
+    _, _, nominal = _run(1.0, steps=800)
+    assert du[-1] > 0                                     # more steer for the yaw deficit
+    gap_on = abs(plant[YO_R] - nominal[YO_R])
+    gap_off = abs(plant_off[YO_R] - nominal[YO_R])
+    assert gap_on < 0.5 * gap_off                          # the deficit is largely removed
+
+
+def test_dead_band_ignores_small_deficits():
+    du, _, _ = _run(0.98, entry={"gain": 1.0, "dead_band_rel": 0.2, "tau_s": 0.3})
+    assert np.max(np.abs(du)) == 0.0
+
+
+@pytest.mark.parametrize("entry", [
+    {"gain": 1.0, "dead_band_rel": 0.0}, {"gain": 20.0, "dead_band_rel": 0.0, "tau_s": 0.3},
+    {"gain": True, "dead_band_rel": 0.0, "tau_s": 0.3},
+    {"gain": 1.0, "dead_band_rel": 0.0, "tau_s": 0.3, "extra": 1}, [1, 2, 3]])
+def test_bad_entries_are_one_line_errors(entry):
+    with pytest.raises(ParameterError, match="yaw_observer"):
+        check_yaw_observer_entry(entry)
