@@ -79,7 +79,9 @@ def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> l
 
     from lpvlane.control.estimator import lane_estimator_fuse
     from lpvlane.control.feedforward import feedforward_command
+    from lpvlane.control.lateral import blend_gains, blend_weight
     from lpvlane.control.stiffness import stiffness_estimator_step
+    from lpvlane.control.yaw_observer import yaw_observer_correction, yaw_observer_propagate
     from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
     from lpvlane.plant import kernel as PK
     from lpvlane.road import _kernel as RK
@@ -96,6 +98,9 @@ def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> l
             "main": ((stiffness_estimator_step, (a1, a1) + (f8,) * 9 + (a1,)),
                      (_simplex_kernel, (a2, types.float64[:, :, ::1], a2, a1, f8, a1)),
                      (_box_kernel, (a1, a1, types.int64[:, ::1], a1, f8, a1)),
+                     (blend_weight, (f8,) * 4), (blend_gains, (a2, a2, f8, a2)),
+                     (yaw_observer_correction, (a1, a1, a1, f8, f8)),
+                     (yaw_observer_propagate, (a1, a1, a1, f8, f8)),
                      (PK.integrate, (a1, f8, f8, i8, f8, i8, a1, a1, a2, a1)))}[part]
     done = []
     for fn, sig in todo:
