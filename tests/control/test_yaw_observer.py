@@ -62,3 +62,26 @@ def test_dead_band_ignores_small_deficits():
 def test_bad_entries_are_one_line_errors(entry):
     with pytest.raises(ParameterError, match="yaw_observer"):
         check_yaw_observer_entry(entry)
+
+
+def test_gain_blend_arguments_are_validated():
+    """Gentle gains and band: both or neither, the gains' shape, the band's order."""
+    from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
+
+    k = np.array([[[-0.05, -0.01, -0.3, -0.02]]])
+    sch = FixedGainScheduler(k)
+    with pytest.raises(ParameterError, match="both or neither"):
+        ScheduledStateFeedback(sch, 0.5, gains_gentle=k)
+    with pytest.raises(ParameterError, match="gains_gentle"):
+        ScheduledStateFeedback(sch, 0.5, gains_gentle=np.zeros((2, 1, 4)), blend_ay_mps2=(1, 2))
+    with pytest.raises(ParameterError, match="blend_ay_mps2"):
+        ScheduledStateFeedback(sch, 0.5, gains_gentle=k, blend_ay_mps2=(2.0, 1.0))
+    c = ScheduledStateFeedback(sch, 0.5, gains_gentle=0.5 * k, blend_ay_mps2=(1.0, 2.0))
+    assert c.blend_weight(10.0, 0.015) == pytest.approx(0.5)       # a_y = 1.5 m/s^2
+    assert c.blend_weight(10.0, float("nan")) == 0.0
+    assert np.allclose(c.blended_gains(0.5), 0.75 * k.reshape(1, 4))
+    plain = ScheduledStateFeedback(sch, 0.5)
+    assert plain.blend_weight(30.0, 0.01) == 1.0
+    with pytest.raises(ParameterError, match="yaw_observer"):
+        ScheduledStateFeedback(sch, 0.5, yaw_observer={"gain": -1.0, "dead_band_rel": 0.0,
+                                                       "tau_s": 0.3})
