@@ -56,7 +56,7 @@ class ShareFloorResult:
     status: str
 
     def as_dict(self) -> dict:
-        """The record stored under ``share_floor`` in the design's extra data."""
+        """The shaping part of the ``gain_blend`` record (controller.json)."""
         return {"rho_min": self.rho_min, "rho_before_min": self.rho_before_min,
                 "rho_after_min": self.rho_after_min, "n_points": self.n_points,
                 "moved": self.moved, "delta_scaled_norm": self.delta_scaled_norm,
@@ -211,8 +211,6 @@ def common_certificate(A: np.ndarray, B: np.ndarray, gain_sets: list[np.ndarray]
     Built from the same affine-coefficient blocks as the synthesis (compiles in a fraction of
     the time of a generic CVXPY formulation).
     """
-    import warnings as _w
-
     from lpvlane.errors import SolverFailure
     from lpvlane.synthesis.certificate import certify, check_constraints
     from lpvlane.synthesis.design import scale_models
@@ -251,8 +249,8 @@ def common_certificate(A: np.ndarray, B: np.ndarray, gain_sets: list[np.ndarray]
     prob.alpha.value, prob.gamma.value = float(alpha), float(gamma)
     for solver in s.solvers:
         try:
-            with _w.catch_warnings():
-                _w.simplefilter("ignore")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
                 problem.solve(solver=solver)
         except (cp.SolverError, ValueError, ZeroDivisionError, SolverFailure):
             continue
