@@ -353,7 +353,7 @@ def design_polytopic(lpv: AffineLPV, vertices_theta: np.ndarray, settings: Synth
     vt = np.asarray(vertices_theta, float)
 
     def schedule(th):
-        eta = ((th - off) / sc) @ us
+        eta = eta_of(th, off, sc, us)
         xi, out = coords.coords_batch(np.atleast_2d(eta), return_outside=True)
         # The model the controller is certified for is sum_p xi_p G(theta_p) = G(xi @ V_theta);
         # for a projected (outside) point this differs from N^-1(U_s eta), so use it always.
@@ -361,6 +361,12 @@ def design_polytopic(lpv: AffineLPV, vertices_theta: np.ndarray, settings: Synth
 
     return _finish(kind, settings, res, A, B, vertices_theta, vertices_eta, polytope_type, lpv,
                    theta_data, schedule, kappa_max)
+
+
+def eta_of(theta: np.ndarray, offset: np.ndarray, scale: np.ndarray, basis: np.ndarray
+           ) -> np.ndarray:
+    """Reduced scheduling coordinates ``eta = basis' (theta - offset) / scale`` (rows)."""
+    return ((np.asarray(theta, float) - offset) / scale) @ basis
 
 
 def lti_point(reduction: dict, theta_data: np.ndarray | None = None) -> np.ndarray:
@@ -606,8 +612,8 @@ def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, red
     if th.shape[0] == 0:
         rec["status"] = f"no data point in the speed band {lo:g}-{hi:g} m/s"
         return res, rec
-    eta = ((th - np.asarray(norm.get("offset"), float)) / np.asarray(norm.get("scale"), float)
-           ) @ np.asarray(reduction["U_s"], float)
+    eta = eta_of(th, np.asarray(norm.get("offset"), float), np.asarray(norm.get("scale"), float),
+                 np.asarray(reduction["U_s"], float))
     xi, _ = coords.coords_batch(eta, return_outside=True)
     xi, x1, d1 = share_points(lpv, th, xi, float(lpv.meta.get("lookahead_m", 10.0)))
     A, B, _ = lpv.evaluate(sps.vertices_theta)
@@ -621,13 +627,14 @@ def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, red
     if cert is None:
         return res, rec
     p_new, tau_new, _ = cert
+    # The design's own re-check (its certificate margin) of both sets with the common P.
     reasons = []
-    reps = {}
+    reps, nums = {}, {}
     for name, g in (("curve", res["gains"]), ("gentle", fl.gains)):
         reps[name] = certify_product(sps, A, B, g, p_new, tau_new, s.alpha, res["gamma"],
                                      state_scale=d, margin=s.certificate_margin,
                                      min_eig_p=s.min_eig_p)
-        nums, why = check_constraints(p_new, g, d, s.gain_bound_rad)
+        nums[name], why = check_constraints(p_new, g, d, s.gain_bound_rad)
         reasons += [f"{name} gains: {x}" for x in list(reps[name].reasons) + why]
     if reasons:
         rec["status"] = "numpy re-check failed: " + "; ".join(reasons)
@@ -636,7 +643,7 @@ def _apply_share_floor(res: dict, sps, lpv: AffineLPV, s: SynthesisSettings, red
     rec["gains_gentle"] = np.asarray(fl.gains, float).tolist()
     rec["P_before"] = np.asarray(res["P"], float).tolist()
     return dict(res, P=p_new, tau=float(tau_new), report=reps["curve"],
-                constraints=check_constraints(p_new, res["gains"], d, s.gain_bound_rad)[0]), rec
+                constraints=nums["curve"]), rec
 
 
 def design_feedforward(s: SynthesisSettings) -> dict:
