@@ -21,10 +21,13 @@ from numba.core import caching
 
 _PKG = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Source files (relative to the package) whose kernels the dependent kernels inline.
+#: Every lpvlane module with numba kernels is listed (``tests/plant/test_numba_cache.py``
+#: checks it): a kernel the loop calls from a module missing here ran stale after its edit.
 KERNEL_MODULES: tuple[str, ...] = (
-    "vehicle/tyre.py", "plant/kernel.py", "road/_kernel.py", "lpv/membership.py",
-    "control/estimator.py", "control/stiffness.py", "control/feedforward.py",
-    "sim/_loop_kernel.py",
+    "_linalg_kernels.py", "vehicle/tyre.py", "plant/kernel.py", "road/_kernel.py",
+    "lpv/membership.py", "lpv/_polytope_kernel.py", "control/estimator.py",
+    "control/stiffness.py", "control/feedforward.py", "control/lateral.py",
+    "control/speed.py", "control/yaw_observer.py", "sim/_loop_kernel.py",
 )
 #: Modules whose cached kernels are stamped with all of KERNEL_MODULES.
 DEPENDENT: frozenset[str] = frozenset(
