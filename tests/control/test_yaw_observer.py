@@ -13,13 +13,15 @@ from lpvlane.synthesis.ffloop import check_yaw_observer_entry
 from lpvlane.vehicle import load_vehicle
 
 VEH = load_vehicle("bmw_320i")
-ENTRY = {"gain": 1.0, "dead_band_rel": 0.0, "tau_s": 0.3}
+MODEL = {"mass_kg": VEH.mass_kg, "yaw_inertia_kgm2": VEH.yaw_inertia_kgm2, "lf_m": VEH.lf_m,
+         "lr_m": VEH.lr_m, "actuator_tau_s": VEH.steer_time_constant_s}
+ENTRY = {"gain": 1.0, "dead_band_rel": 0.0, "tau_s": 0.3, "model": MODEL}
 THETA = np.array([20.0, 1.2e5, 1.2e5 / 20.0, 1.3e5, 1.3e5 / 20.0])
 
 
 def _run(plant_scale: float, entry=ENTRY, steps=400, steer=0.02):
     """Steer step: the 'plant' is the observer's own model with the stiffness scaled."""
-    p = yaw_observer_params(VEH, entry)
+    p = yaw_observer_params({**entry, "model": MODEL})
     obs, plant = yaw_observer_state(), yaw_observer_state()
     th_plant = THETA.copy()
     th_plant[1:] *= plant_scale
@@ -85,3 +87,29 @@ def test_gain_blend_arguments_are_validated():
     with pytest.raises(ParameterError, match="yaw_observer"):
         ScheduledStateFeedback(sch, 0.5, yaw_observer={"gain": -1.0, "dead_band_rel": 0.0,
                                                        "tau_s": 0.3})
+
+
+def test_model_is_the_design_vehicle_not_the_plant():
+    """The loops build the observer from the controller's entry (design vehicle from
+    controller.json), whatever plant they simulate; an entry without a model is refused."""
+    from lpvlane.control.lateral import _yaw_observer_model, design_loop_elements
+    from lpvlane.sim.closed_loop import ClosedLoopSettings, yaw_observer_of
+
+    data = {"vehicle": {"name": "x", **{k: MODEL[k] for k in ("mass_kg", "yaw_inertia_kgm2",
+                                                                 "lf_m", "lr_m")}},
+            "settings": {"actuator_time_constant_s": 0.07},
+            "yaw_observer": {"gain": 2.5, "dead_band_rel": 0.02, "tau_s": 0.3}}
+    yo = design_loop_elements(data)["yaw_observer"]
+    assert yo["model"] == _yaw_observer_model(data) and yo["model"]["actuator_tau_s"] == 0.07
+
+    class _Lat:
+        yaw_observer = check_yaw_observer_entry(yo)
+
+    _, p = yaw_observer_of(_Lat, ClosedLoopSettings())
+    assert p[0] == pytest.approx(VEH.mass_kg) and p[4] == pytest.approx(0.07)
+    with pytest.raises(ParameterError, match="yaw_observer.model"):
+        yaw_observer_params({"gain": 2.5, "dead_band_rel": 0.02, "tau_s": 0.3})
+    with pytest.raises(ParameterError, match="settings.actuator_time_constant_s"):
+        design_loop_elements({**data, "settings": {}})
+    with pytest.raises(ParameterError, match="yaw_observer.model.mass_kg"):
+        check_yaw_observer_entry({**yo, "model": {**yo["model"], "mass_kg": -1.0}})

@@ -119,6 +119,11 @@ def test_design_reference_scheduled_alike():
     assert not np.array_equal(c["e_y_m"], d["e_y_m"])  # without it: "steady"
 
 
+# the observer models the design vehicle, here deliberately not the plant (20 % heavier)
+MODEL = {"mass_kg": 1.2 * VEH.mass_kg, "yaw_inertia_kgm2": VEH.yaw_inertia_kgm2,
+         "lf_m": VEH.lf_m, "lr_m": VEH.lr_m, "actuator_tau_s": VEH.steer_time_constant_s}
+
+
 def test_gain_blend_and_yaw_observer_alike():
     """A design's gentle-road gains (blended by the previewed lateral acceleration) and its
     yaw-rate observer run identically in both loops; each changes the run."""
@@ -135,7 +140,8 @@ def test_gain_blend_and_yaw_observer_alike():
             feedforward={"reference": "scheduled", "reference_lead_s": 0.1},
             gains_gentle=gentle.reshape(-1, 1, 4) if blend else None,
             blend_ay_mps2=(1.0, 1.8) if blend else None,
-            yaw_observer={"gain": 2.5, "dead_band_rel": 0.0, "tau_s": 0.3} if observer else None)
+            yaw_observer={"gain": 2.5, "dead_band_rel": 0.0, "tau_s": 0.3, "model": MODEL}
+            if observer else None)
 
     a = _python(VEH, TYRE, _short_road(), ctrl(), st, log_every=4)
     b = simulate_compiled(VEH, TYRE, _short_road(), ctrl(), st, log_every=4)

@@ -31,7 +31,7 @@ def setup():
     {"robust_share_speed_mps": (-1.0, 5.0)}, {"robust_share_speed_mps": (True, 30.0)},
     {"robust_share_speed_mps": (10.0, 120.0)}, {"robust_share_ay_mps2": (2.0, 1.0)},
     {"robust_yaw_observer_gain": 11.0}, {"robust_yaw_observer_tau_s": 0.0},
-    {"robust_yaw_observer_dead_band": -0.1}])
+    {"robust_yaw_observer_dead_band": -0.1}, {"robust_yaw_observer_authority": 1.5}])
 def test_settings_rejected(changes):
     with pytest.raises(ParameterError, match="robust_"):
         SynthesisSettings(**changes)
@@ -42,7 +42,8 @@ def test_settings_band_from_toml_list_is_a_tuple():
     assert s.robust_share_speed_mps == (12.0, 20.0)
     assert hash(s) == hash(s.replace())                    # stays hashable
     d = SynthesisSettings()
-    assert d.robust_share_min == 0.3 and d.robust_yaw_observer_gain == 2.5  # the defaults
+    # the defaults: gentle gains on, the yaw observer opt-in (section 16)
+    assert d.robust_share_min == 0.3 and d.robust_yaw_observer_gain is None
 
 
 def test_shaped_gains_meet_the_floor_moving_only_eyl(setup):
@@ -101,6 +102,8 @@ def test_design_with_gentle_gains_is_certified_and_verified(setup):
     from lpvlane.control.lateral import lateral_controller
     ctrl = lateral_controller(data, veh.steer_max_rad)
     assert ctrl.blend_ay_mps2 == (1.0, 1.8) and ctrl.yaw_observer["gain"] == 2.0
+    assert ctrl.yaw_observer["model"]["mass_kg"] == data["vehicle"]["mass_kg"]  # the design's
+    assert ctrl.yaw_observer["authority_rel"] == s.robust_yaw_observer_authority
     assert ctrl.blend_weight(20.0, 0.5 / 400) == 0.0 and ctrl.blend_weight(20.0, 1 / 200) == 1.0
     assert np.allclose(ctrl.blended_gains(0.0), gg) and np.allclose(ctrl.blended_gains(1.0), g0)
 

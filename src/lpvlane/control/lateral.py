@@ -142,6 +142,11 @@ class ScheduledStateFeedback:
             from lpvlane.control.yaw_observer import check_entry
 
             self.yaw_observer = check_entry(self.yaw_observer, ctx)
+            if "model" not in self.yaw_observer:
+                raise ParameterError("yaw_observer.model", None, "the design vehicle's "
+                                     "mass_kg, yaw_inertia_kgm2, lf_m, lr_m and actuator_tau_s "
+                                     "(design_loop_elements fills it from controller.json)",
+                                     ctx)
         self.reset()
 
     def blend_weight(self, speed_mps: float, kappa_p_1pm: float) -> float:
@@ -215,7 +220,10 @@ def design_loop_elements(data: dict) -> dict:
     :class:`ScheduledStateFeedback` keywords: ``feedforward``, the ``gain_blend``'s
     ``gains_gentle`` / ``blend_ay_mps2`` and ``yaw_observer`` (each None when absent)."""
     gb = data.get("gain_blend")
-    out = {"feedforward": data.get("feedforward"), "yaw_observer": data.get("yaw_observer"),
+    yo = data.get("yaw_observer")
+    if isinstance(yo, dict) and "model" not in yo:
+        yo = {**yo, "model": _yaw_observer_model(data)}
+    out = {"feedforward": data.get("feedforward"), "yaw_observer": yo,
            "gains_gentle": None, "blend_ay_mps2": None}
     if gb is not None:
         if not isinstance(gb, dict) or "gains_gentle" not in gb or "ay_mps2" not in gb:
@@ -224,6 +232,22 @@ def design_loop_elements(data: dict) -> dict:
         out["gains_gentle"] = np.asarray(gb["gains_gentle"], float)
         out["blend_ay_mps2"] = tuple(gb["ay_mps2"])
     return out
+
+
+def _yaw_observer_model(data: dict) -> dict:
+    """The yaw observer's model from controller.json: the design vehicle (``vehicle``) and the
+    design's actuator lag (``settings.actuator_time_constant_s``)."""
+    veh = data.get("vehicle")
+    keys = ("mass_kg", "yaw_inertia_kgm2", "lf_m", "lr_m")
+    if not isinstance(veh, dict) or any(k not in veh for k in keys):
+        raise ParameterError("vehicle", veh, f"a table with {list(keys)} (the design vehicle "
+                             "the yaw observer models)", "controller.json")
+    tau = (data.get("settings") or {}).get("actuator_time_constant_s")
+    if tau is None:
+        raise ParameterError("settings.actuator_time_constant_s", None,
+                             "the design's actuator lag [s] (the yaw observer models it)",
+                             "controller.json")
+    return {**{k: veh[k] for k in keys}, "actuator_tau_s": tau}
 
 
 @dataclass(frozen=True)

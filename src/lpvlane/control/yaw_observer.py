@@ -8,20 +8,26 @@ the same -52 to -59 mm for every controller (docs/synthesis.md section 15). The 
 that deficit within a few tenths of a second through the undelayed IMU yaw rate.
 
 Model. A 2-state single-track model ``(v_y, r)`` with the scheduled stiffness (``theta``:
-``V_x``, ``2C_f``, ``2C_r``), the vehicle's mass, yaw inertia and axle distances, driven by the
-applied steering through the first-order actuator lag (4 explicit Euler sub-steps per control
+``V_x``, ``2C_f``, ``2C_r``), the DESIGN vehicle's mass, yaw inertia and axle distances (the
+controller's own, as in its LPV model: a payload is a disturbance it must see, not a
+parameter it is told), driven by the applied steering through the design's first-order
+actuator lag (4 explicit Euler sub-steps per control
 step). It has no road input: on the design model it reproduces the measured yaw rate exactly,
 so the correction vanishes there. Correction, every control step::
 
     d  <- d + dt/(tau + dt) (r_model - r_meas - d)          (low-passed yaw deficit)
     rf <- rf + dt/(tau + dt) (r_model - rf)                 (low-passed model yaw rate)
-    delta_obs = gain * sign(d) max(|d| - dead_band |rf|, 0) / g_ss(theta)
+    q  = |d| / |rf|,  w = clip((q - band) / band, 0, 1)      (soft dead band)
+    delta_obs = clip(gain * w * d / g_ss(theta), +- authority |rf| / |g_ss|)
 
-``g_ss`` the model's steady yaw-rate gain ``r / delta``. The dead band (relative to the yaw
-rate) ignores the ~2 % by which the linear model's yaw response differs from the full vehicle
-on every nominal curve (without it the observer injected ~0.4 mrad there, 5 mm of offset on an
-S-bend R 150 m); the gain above 1 restores the full correction of a larger deficit
-(``gain (D - band) ~ D`` for ``D`` ~ 4-5 %).
+``g_ss`` the model's steady yaw-rate gain ``r / delta``; ``gain = 1`` is the correction that
+gives the plant the model's steady yaw rate. The dead band ignores the 1-2 % by which the
+linear model's yaw response differs from the full vehicle on every nominal curve. The
+correction closes a positive loop through the plant (of gain ~ ``gain * q``), so it is capped
+at ``authority`` of the model's yaw rate. Session 12's law (``gain * (|d| - band |rf|)``,
+gain 2.5, no cap, and the model built from the SIMULATED vehicle) diverged with a boot
+payload once the model was the design vehicle's (docs/synthesis.md section 16); the observer
+is therefore opt-in (``[synthesis] robust_yaw_observer_gain``).
 
 Numba kernels (shared by both loops)
 ------------------------------------
@@ -31,7 +37,7 @@ Numba kernels (shared by both loops)
   control step with the steering command actually applied.
 
 ``state`` (YO_SIZE,) ``[v_y, r, delta_act, d, rf, steps]``; ``params`` (YP_SIZE,) ``[m, I_z,
-l_f, l_r, tau_actuator, tau, gain, dead_band]`` (:func:`yaw_observer_params`).
+l_f, l_r, tau_actuator, tau, gain, dead_band, authority]`` (:func:`yaw_observer_params`).
 """
 
 from __future__ import annotations
@@ -42,21 +48,32 @@ from collections.abc import Mapping
 import numba
 import numpy as np
 
+from lpvlane.errors import ParameterError
 from lpvlane.synthesis.ffloop import check_yaw_observer_entry as check_entry
 
 YO_VY, YO_R, YO_DA, YO_D, YO_RF, YO_N = range(6)
 YO_SIZE = 6
-YP_M, YP_IZ, YP_LF, YP_LR, YP_TAUA, YP_TAU, YP_GAIN, YP_BAND = range(8)
-YP_SIZE = 8
-def yaw_observer_params(vehicle, entry: Mapping) -> np.ndarray:
-    """Kernel parameters for ``vehicle`` and an entry (checked by
-    :func:`lpvlane.synthesis.ffloop.check_yaw_observer_entry`)."""
+YP_M, YP_IZ, YP_LF, YP_LR, YP_TAUA, YP_TAU, YP_GAIN, YP_BAND, YP_CAP = range(9)
+YP_SIZE = 9
+def yaw_observer_params(entry: Mapping) -> np.ndarray:
+    """Kernel parameters for a checked entry (:func:`lpvlane.synthesis.ffloop.
+    check_yaw_observer_entry`) that carries its ``model``: the DESIGN vehicle's mass, yaw
+    inertia, axle distances and actuator lag (:func:`lpvlane.control.lateral.
+    design_loop_elements` fills them from controller.json). Never the simulated plant's: a
+    controller does not know the payload it carries."""
     e = check_entry(entry)
+    if "model" not in e:
+        raise ParameterError("yaw_observer.model", None,
+                             "the design vehicle's mass_kg, yaw_inertia_kgm2, lf_m, lr_m and "
+                             "actuator_tau_s (design_loop_elements fills them from "
+                             "controller.json vehicle / settings)", "yaw observer")
+    m = e["model"]
     p = np.zeros(YP_SIZE)
-    p[YP_M], p[YP_IZ] = vehicle.mass_kg, vehicle.yaw_inertia_kgm2
-    p[YP_LF], p[YP_LR] = vehicle.lf_m, vehicle.lr_m
-    p[YP_TAUA] = max(float(vehicle.steer_time_constant_s), 1e-3)
+    p[YP_M], p[YP_IZ] = m["mass_kg"], m["yaw_inertia_kgm2"]
+    p[YP_LF], p[YP_LR] = m["lf_m"], m["lr_m"]
+    p[YP_TAUA] = max(m["actuator_tau_s"], 1e-3)
     p[YP_TAU], p[YP_GAIN], p[YP_BAND] = e["tau_s"], e["gain"], e["dead_band_rel"]
+    p[YP_CAP] = e["authority_rel"]
     return p
 
 
@@ -99,11 +116,21 @@ def yaw_observer_correction(state: np.ndarray, params: np.ndarray, theta: np.nda
     g = -(-a21 * b1 + a11 * b2) / det
     if not (math.isfinite(g) and abs(g) > 1e-6):
         return 0.0
-    band = params[YP_BAND] * abs(state[YO_RF])
-    mag = abs(state[YO_D]) - band
-    if mag <= 0.0:
+    # soft dead band on the relative deficit q = |d| / |rf|: no correction up to the band,
+    # the full one (d / g, exactly what makes the model's steady yaw rate the plant's) from
+    # twice the band on, linear in between. The correction closes a positive loop of gain
+    # ~ gain * q through the plant; the authority cap keeps it below 1 for ANY mismatch (a
+    # gain > 1 on the excess over the band diverged with a 300 kg boot payload).
+    rf = abs(state[YO_RF])
+    mag = abs(state[YO_D])
+    band = params[YP_BAND] * rf
+    if mag <= band or rf <= 0.0:
         return 0.0
-    du = params[YP_GAIN] * math.copysign(mag, state[YO_D]) / g
+    w = 1.0 if band <= 0.0 else min((mag - band) / band, 1.0)
+    du = params[YP_GAIN] * w * state[YO_D] / g
+    cap = params[YP_CAP] * rf / abs(g)
+    if abs(du) > cap:
+        du = math.copysign(cap, du)
     return du if math.isfinite(du) else 0.0
 
 

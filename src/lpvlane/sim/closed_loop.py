@@ -195,13 +195,14 @@ def _lookahead_truth(road, x: float, y: float, psi: float, lookahead_m: float,
 
 
 
-def yaw_observer_of(lateral, vehicle: VehicleParams, settings: "ClosedLoopSettings"):
+def yaw_observer_of(lateral, settings: "ClosedLoopSettings"):
     """``(state, params)`` of the controller's own yaw-rate observer for this run, or None
-    (no observer in its controller.json, or ``settings.yaw_observer = "off"``). Both loops."""
+    (no observer in its controller.json, or ``settings.yaw_observer = "off"``). Both loops.
+    Its model is the controller's design vehicle (the entry's ``model``), not the plant."""
     entry = getattr(lateral, "yaw_observer", None)
     if entry is None or settings.yaw_observer == "off":
         return None
-    return yaw_observer_state(), yaw_observer_params(vehicle, entry)
+    return yaw_observer_state(), yaw_observer_params(entry)
 
 def simulate(
     vehicle: VehicleParams,
@@ -275,7 +276,7 @@ def simulate(
           if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
     gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
-    yo = yaw_observer_of(lateral, vehicle, st)
+    yo = yaw_observer_of(lateral, st)
     ff_saturations = 0
     x_ss = np.zeros(4)
     d_ss = 0.0

@@ -319,7 +319,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     if lateral.blend_ay_mps2 is not None:
         ip[LK.Q_BLEND] = 1
         prm[LK.P_BLEND_LO], prm[LK.P_BLEND_HI] = lateral.blend_ay_mps2
-    yo = yaw_observer_of(lateral, vehicle, st)
+    yo = yaw_observer_of(lateral, st)
     ip[LK.Q_YAW_OBS] = int(yo is not None)
     yo_state, yo_params = yo if yo is not None else (np.zeros(1), np.zeros(1))
     outside0 = int(getattr(lateral.scheduler, "outside_count", 0))

@@ -543,7 +543,8 @@ def _design_delay_aware(reduction, lpv, s: SynthesisSettings, theta_data, kappa_
         d.extra["yaw_observer"] = {
             "gain": s.robust_yaw_observer_gain, "dead_band_rel": s.robust_yaw_observer_dead_band,
             "tau_s": s.robust_yaw_observer_tau_s,
-            "basis": "SynthesisSettings.robust_yaw_observer_* (docs/synthesis.md section 15)"}
+            "authority_rel": s.robust_yaw_observer_authority,
+            "basis": "SynthesisSettings.robust_yaw_observer_* (docs/synthesis.md section 16)"}
     return d
 
 

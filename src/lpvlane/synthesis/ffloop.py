@@ -302,22 +302,48 @@ def design_reference(entry: object, context: str = "controller.json") -> tuple[s
 #: Keys of a controller.json ``yaw_observer`` entry (:mod:`lpvlane.control.yaw_observer`) and
 #: their allowed ranges.
 YAW_OBSERVER_RANGES = {"gain": (0.0, 10.0), "dead_band_rel": (0.0, 1.0), "tau_s": (0.01, 5.0)}
+#: Optional ``authority_rel`` [0, 1]: the largest correction as a share of the model's yaw rate
+#: (steer ``authority_rel |r_model| / g_ss``); absent = this default.
+YAW_OBSERVER_AUTHORITY_DEFAULT = 0.3
+#: The observer's model (the DESIGN vehicle's, never the simulated plant's) and its ranges;
+#: :func:`lpvlane.control.lateral.design_loop_elements` fills it from controller.json
+#: ``vehicle`` and ``settings.actuator_time_constant_s``.
+YAW_OBSERVER_MODEL_RANGES = {"mass_kg": (50.0, 1.0e5), "yaw_inertia_kgm2": (10.0, 1.0e6),
+                             "lf_m": (0.1, 10.0), "lr_m": (0.1, 10.0),
+                             "actuator_tau_s": (0.0, 2.0)}
+
+
+def _numbers(entry: dict, ranges: dict, prefix: str, context: str) -> dict:
+    out = {}
+    for k, (lo, hi) in ranges.items():
+        v = entry.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ParameterError(f"{prefix}.{k}", v, f"a number in [{lo:g}, {hi:g}]", context)
+        out[k] = check_range(f"{prefix}.{k}", float(v), lo, hi, context=context)
+    return out
 
 
 def check_yaw_observer_entry(entry: object, context: str = "controller.json") -> dict:
     """The validated ``yaw_observer`` entry ``{"gain", "dead_band_rel", "tau_s"}`` (plus an
-    optional ``basis`` note); bad entries are a one-line :class:`ParameterError`."""
+    optional ``basis`` note and an optional ``model``, :data:`YAW_OBSERVER_MODEL_RANGES`); bad
+    entries are a one-line :class:`ParameterError`."""
     if not isinstance(entry, dict):
         raise ParameterError("yaw_observer", entry,
                              f"a table with keys {sorted(YAW_OBSERVER_RANGES)}", context)
-    extra = sorted(set(entry) - set(YAW_OBSERVER_RANGES) - {"basis"})
+    extra = sorted(set(entry) - set(YAW_OBSERVER_RANGES) - {"basis", "model", "authority_rel"})
     if extra:
         raise ParameterError(f"yaw_observer.{extra[0]}", entry[extra[0]],
-                             f"keys {sorted(YAW_OBSERVER_RANGES)} (and basis)", context)
-    out = {}
-    for k, (lo, hi) in YAW_OBSERVER_RANGES.items():
-        v = entry.get(k)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ParameterError(f"yaw_observer.{k}", v, f"a number in [{lo:g}, {hi:g}]", context)
-        out[k] = check_range(f"yaw_observer.{k}", float(v), lo, hi, context=context)
+                             f"keys {sorted(YAW_OBSERVER_RANGES)} (and basis, model)", context)
+    out = _numbers(entry, YAW_OBSERVER_RANGES, "yaw_observer", context)
+    # files of session 12 have no authority: they get the default cap
+    out.update(_numbers({"authority_rel": entry.get("authority_rel",
+                                                    YAW_OBSERVER_AUTHORITY_DEFAULT)},
+                        {"authority_rel": (0.0, 1.0)}, "yaw_observer", context))
+    if "model" in entry:
+        model = entry["model"]
+        if not isinstance(model, dict):
+            raise ParameterError("yaw_observer.model", model,
+                                 f"a table with keys {sorted(YAW_OBSERVER_MODEL_RANGES)}",
+                                 context)
+        out["model"] = _numbers(model, YAW_OBSERVER_MODEL_RANGES, "yaw_observer.model", context)
     return out

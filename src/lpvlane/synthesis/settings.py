@@ -208,9 +208,12 @@ class SynthesisSettings:
         <= 100``). Default (1.0, 1.8).
     robust_yaw_observer_gain : float or None
         Yaw-rate disturbance observer stored with ``lpv-reduced-robust`` (controller.json
-        ``yaw_observer``, :mod:`lpvlane.control.yaw_observer`), [0, 10], or None (none).
+        ``yaw_observer``, :mod:`lpvlane.control.yaw_observer`): 1 = the full correction of the
+        yaw deficit, [0, 10], or None (default: none; opt-in, docs/synthesis.md section 16).
     robust_yaw_observer_dead_band, robust_yaw_observer_tau_s : float
         Its dead band relative to the yaw rate [0, 1] and filter time constant [s], [0.01, 5].
+    robust_yaw_observer_authority : float
+        Its largest correction as a share of the model's yaw rate, [0, 1]. Default 0.1.
     """
 
     alpha: float = 0.5
@@ -253,9 +256,10 @@ class SynthesisSettings:
     robust_share_min: float | None = 0.3
     robust_share_speed_mps: tuple[float, float] = (15.0, 25.0)
     robust_share_ay_mps2: tuple[float, float] = (1.0, 1.8)
-    robust_yaw_observer_gain: float | None = 2.5
+    robust_yaw_observer_gain: float | None = None
     robust_yaw_observer_dead_band: float = 0.02
     robust_yaw_observer_tau_s: float = 0.3
+    robust_yaw_observer_authority: float = 0.1
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -343,6 +347,8 @@ class SynthesisSettings:
                     1.0, context=ctx)
         check_range("robust_yaw_observer_tau_s", self.robust_yaw_observer_tau_s, 0.01, 5.0,
                     context=ctx)
+        check_range("robust_yaw_observer_authority", self.robust_yaw_observer_authority, 0.0,
+                    1.0, context=ctx)
 
     def noise_aware(self) -> bool:
         """True if the robust designs are for a noisy camera (``camera_noise_m >=
