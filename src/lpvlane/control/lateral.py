@@ -139,14 +139,9 @@ class ScheduledStateFeedback:
         else:
             self._gains_gentle = self._gains
         if self.yaw_observer is not None:
-            from lpvlane.control.yaw_observer import check_entry
+            from lpvlane.control.yaw_observer import checked_entry
 
-            self.yaw_observer = check_entry(self.yaw_observer, ctx)
-            if "model" not in self.yaw_observer:
-                raise ParameterError("yaw_observer.model", None, "the design vehicle's "
-                                     "mass_kg, yaw_inertia_kgm2, lf_m, lr_m and actuator_tau_s "
-                                     "(design_loop_elements fills it from controller.json)",
-                                     ctx)
+            self.yaw_observer = checked_entry(self.yaw_observer, ctx)
         self.reset()
 
     def blend_weight(self, speed_mps: float, kappa_p_1pm: float) -> float:

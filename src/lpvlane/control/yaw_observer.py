@@ -11,8 +11,7 @@ Model. A 2-state single-track model ``(v_y, r)`` with the scheduled stiffness (`
 ``V_x``, ``2C_f``, ``2C_r``), the DESIGN vehicle's mass, yaw inertia and axle distances (the
 controller's own, as in its LPV model: a payload is a disturbance it must see, not a
 parameter it is told), driven by the applied steering through the design's first-order
-actuator lag (4 explicit Euler sub-steps per control
-step). It has no road input: on the design model it reproduces the measured yaw rate exactly,
+actuator lag (4 explicit Euler sub-steps per control step). It has no road input: on the design model it reproduces the measured yaw rate exactly,
 so the correction vanishes there. Correction, every control step::
 
     d  <- d + dt/(tau + dt) (r_model - r_meas - d)          (low-passed yaw deficit)
@@ -55,18 +54,25 @@ YO_VY, YO_R, YO_DA, YO_D, YO_RF, YO_N = range(6)
 YO_SIZE = 6
 YP_M, YP_IZ, YP_LF, YP_LR, YP_TAUA, YP_TAU, YP_GAIN, YP_BAND, YP_CAP = range(9)
 YP_SIZE = 9
-def yaw_observer_params(entry: Mapping) -> np.ndarray:
-    """Kernel parameters for a checked entry (:func:`lpvlane.synthesis.ffloop.
-    check_yaw_observer_entry`) that carries its ``model``: the DESIGN vehicle's mass, yaw
-    inertia, axle distances and actuator lag (:func:`lpvlane.control.lateral.
-    design_loop_elements` fills them from controller.json). Never the simulated plant's: a
-    controller does not know the payload it carries."""
-    e = check_entry(entry)
+
+
+def checked_entry(entry: object, context: str = "yaw observer") -> dict:
+    """The validated entry (:func:`lpvlane.synthesis.ffloop.check_yaw_observer_entry`), which
+    must carry its ``model``: the DESIGN vehicle's mass, yaw inertia, axle distances and
+    actuator lag (:func:`lpvlane.control.lateral.design_loop_elements` fills them from
+    controller.json). Never the simulated plant's: a controller does not know its payload."""
+    e = check_entry(entry, context)
     if "model" not in e:
         raise ParameterError("yaw_observer.model", None,
                              "the design vehicle's mass_kg, yaw_inertia_kgm2, lf_m, lr_m and "
                              "actuator_tau_s (design_loop_elements fills them from "
-                             "controller.json vehicle / settings)", "yaw observer")
+                             "controller.json vehicle / settings)", context)
+    return e
+
+
+def yaw_observer_params(entry: Mapping) -> np.ndarray:
+    """Kernel parameters for an entry with its model (:func:`checked_entry`)."""
+    e = checked_entry(entry)
     m = e["model"]
     p = np.zeros(YP_SIZE)
     p[YP_M], p[YP_IZ] = m["mass_kg"], m["yaw_inertia_kgm2"]

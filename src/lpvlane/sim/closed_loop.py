@@ -194,7 +194,6 @@ def _lookahead_truth(road, x: float, y: float, psi: float, lookahead_m: float,
     return pr.lateral_m, pr.heading_error_rad
 
 
-
 def yaw_observer_of(lateral, settings: "ClosedLoopSettings"):
     """``(state, params)`` of the controller's own yaw-rate observer for this run, or None
     (no observer in its controller.json, or ``settings.yaw_observer = "off"``). Both loops.
@@ -203,6 +202,7 @@ def yaw_observer_of(lateral, settings: "ClosedLoopSettings"):
     if entry is None or settings.yaw_observer == "off":
         return None
     return yaw_observer_state(), yaw_observer_params(entry)
+
 
 def simulate(
     vehicle: VehicleParams,

@@ -303,8 +303,10 @@ def design_reference(entry: object, context: str = "controller.json") -> tuple[s
 #: their allowed ranges.
 YAW_OBSERVER_RANGES = {"gain": (0.0, 10.0), "dead_band_rel": (0.0, 1.0), "tau_s": (0.01, 5.0)}
 #: Optional ``authority_rel`` [0, 1]: the largest correction as a share of the model's yaw rate
-#: (steer ``authority_rel |r_model| / g_ss``); absent = this default.
-YAW_OBSERVER_AUTHORITY_DEFAULT = 0.3
+#: (steer ``authority_rel |r_model| / g_ss``); absent (files of session 12) = this default,
+#: which is also ``SynthesisSettings.robust_yaw_observer_authority``'s.
+YAW_OBSERVER_AUTHORITY_DEFAULT = 0.1
+YAW_OBSERVER_OPTIONAL = {"authority_rel": (0.0, 1.0)}
 #: The observer's model (the DESIGN vehicle's, never the simulated plant's) and its ranges;
 #: :func:`lpvlane.control.lateral.design_loop_elements` fills it from controller.json
 #: ``vehicle`` and ``settings.actuator_time_constant_s``.
@@ -330,15 +332,14 @@ def check_yaw_observer_entry(entry: object, context: str = "controller.json") ->
     if not isinstance(entry, dict):
         raise ParameterError("yaw_observer", entry,
                              f"a table with keys {sorted(YAW_OBSERVER_RANGES)}", context)
-    extra = sorted(set(entry) - set(YAW_OBSERVER_RANGES) - {"basis", "model", "authority_rel"})
+    optional = {"basis", "model", *YAW_OBSERVER_OPTIONAL}
+    extra = sorted(set(entry) - set(YAW_OBSERVER_RANGES) - optional)
     if extra:
         raise ParameterError(f"yaw_observer.{extra[0]}", entry[extra[0]],
-                             f"keys {sorted(YAW_OBSERVER_RANGES)} (and basis, model)", context)
-    out = _numbers(entry, YAW_OBSERVER_RANGES, "yaw_observer", context)
-    # files of session 12 have no authority: they get the default cap
-    out.update(_numbers({"authority_rel": entry.get("authority_rel",
-                                                    YAW_OBSERVER_AUTHORITY_DEFAULT)},
-                        {"authority_rel": (0.0, 1.0)}, "yaw_observer", context))
+                             f"keys {sorted(YAW_OBSERVER_RANGES)} (optional: {sorted(optional)})",
+                             context)
+    out = _numbers({"authority_rel": YAW_OBSERVER_AUTHORITY_DEFAULT, **entry},
+                   {**YAW_OBSERVER_RANGES, **YAW_OBSERVER_OPTIONAL}, "yaw_observer", context)
     if "model" in entry:
         model = entry["model"]
         if not isinstance(model, dict):

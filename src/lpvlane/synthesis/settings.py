@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lpvlane.errors import ParameterError
+from lpvlane.synthesis.ffloop import YAW_OBSERVER_AUTHORITY_DEFAULT
 from lpvlane.validation import check_choice, check_int, check_positive, check_range, from_mapping
 
 #: Objectives understood by :func:`lpvlane.synthesis.lmi.build_problem`.
@@ -259,7 +260,7 @@ class SynthesisSettings:
     robust_yaw_observer_gain: float | None = None
     robust_yaw_observer_dead_band: float = 0.02
     robust_yaw_observer_tau_s: float = 0.3
-    robust_yaw_observer_authority: float = 0.1
+    robust_yaw_observer_authority: float = YAW_OBSERVER_AUTHORITY_DEFAULT
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
