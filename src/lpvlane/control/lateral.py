@@ -8,6 +8,7 @@ needs: steering limits (counted), samples outside the polytope (counted), and th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,9 @@ import numba
 import numpy as np
 
 from lpvlane.errors import ParameterError
+from lpvlane.validation import check_range
+from lpvlane.vehicle.params import VehicleParams
+from lpvlane.vehicle.tyre import TyreParams
 
 
 @runtime_checkable
@@ -101,6 +105,15 @@ class ScheduledStateFeedback:
         The design's yaw-rate disturbance observer (controller.json ``yaw_observer``,
         :mod:`lpvlane.control.yaw_observer`), run by loops whose ``yaw_observer`` setting is
         ``"design"`` (the default).
+    model_vehicle, model_tyre : VehicleParams, TyreParams or None
+        The vehicle the controller was designed for (controller.json ``plant`` record): the
+        loops build the controller's own models from it -- the feed-forward's lateral model,
+        the stiffness estimator's mass, inertia, axle distances, load model and nominal tyre
+        -- never from the vehicle they simulate (a boot payload is not known to the car).
+    model_numbers : dict or None
+        Without a ``plant`` record: controller.json ``vehicle``'s lateral-model numbers
+        (``mass_kg``, ``yaw_inertia_kgm2``, ``lf_m``, ``lr_m``), put over the simulated
+        vehicle's other parameters (:func:`controller_model`).
     """
 
     scheduler: Scheduler
@@ -112,6 +125,9 @@ class ScheduledStateFeedback:
     gains_gentle: np.ndarray | None = None
     blend_ay_mps2: tuple[float, float] | None = None
     yaw_observer: dict | None = None
+    model_vehicle: VehicleParams | None = None
+    model_tyre: TyreParams | None = None
+    model_numbers: dict | None = None
 
     def __post_init__(self) -> None:
         if not (self.steer_limit_rad > 0 and math.isfinite(self.steer_limit_rad)):
@@ -143,6 +159,15 @@ class ScheduledStateFeedback:
 
             self.yaw_observer = checked_entry(self.yaw_observer, ctx)
         self.reset()
+
+    @property
+    def model_source(self) -> str:
+        """Where the loops' controller-side models come from (logged in the run's meta)."""
+        if self.model_vehicle is not None:
+            return f"design plant record ({self.model_vehicle.name})"
+        if self.model_numbers is not None:
+            return "design lateral numbers over the simulated vehicle's other parameters"
+        return "simulated vehicle (the controller carries no vehicle)"
 
     def blend_weight(self, speed_mps: float, kappa_p_1pm: float) -> float:
         """Weight ``b`` of the curve gains for the previewed curvature (1 without a blend)."""
@@ -219,7 +244,7 @@ def design_loop_elements(data: dict) -> dict:
     if isinstance(yo, dict) and "model" not in yo:
         yo = {**yo, "model": _yaw_observer_model(data)}
     out = {"feedforward": data.get("feedforward"), "yaw_observer": yo,
-           "gains_gentle": None, "blend_ay_mps2": None}
+           "gains_gentle": None, "blend_ay_mps2": None, **design_model(data)}
     if gb is not None:
         if not isinstance(gb, dict) or "gains_gentle" not in gb or "ay_mps2" not in gb:
             raise ParameterError("gain_blend", gb, "a table with gains_gentle and ay_mps2",
@@ -227,6 +252,55 @@ def design_loop_elements(data: dict) -> dict:
         out["gains_gentle"] = np.asarray(gb["gains_gentle"], float)
         out["blend_ay_mps2"] = tuple(gb["ay_mps2"])
     return out
+
+
+MODEL_NUMBER_KEYS = ("mass_kg", "yaw_inertia_kgm2", "lf_m", "lr_m")
+
+
+def design_model(data: dict) -> dict:
+    """``model_vehicle`` / ``model_tyre`` / ``model_numbers`` keywords of
+    :class:`ScheduledStateFeedback` from controller.json: the ``plant`` record's parameters
+    (checked against the record's own hash, so a hand-edited record is refused), else the
+    ``vehicle`` numbers, else nothing."""
+    from lpvlane.vehicle.record import plant_record
+
+    out = {"model_vehicle": None, "model_tyre": None, "model_numbers": None}
+    rec = data.get("plant")
+    params = rec.get("params") if isinstance(rec, dict) else None
+    if isinstance(params, dict) and "vehicle" in params and "tyre" in params:
+        try:
+            veh = VehicleParams(name=str(rec.get("vehicle_name") or "design"),
+                                tyre=str(rec.get("tyre_name") or ""), **params["vehicle"])
+            tyre = TyreParams(name=str(rec.get("tyre_name") or "design"), **params["tyre"])
+        except TypeError as exc:  # an unknown or missing parameter name
+            raise ParameterError("plant.params", str(exc), "the vehicle and tyre parameters "
+                                 "written by `lpvlane design`", "controller.json") from None
+        if plant_record(veh, tyre)["sha256"] != rec.get("sha256"):
+            raise ParameterError("plant.sha256", str(rec.get("sha256"))[:12],
+                                 "the hash of plant.params (the record was edited)",
+                                 "controller.json")
+        out["model_vehicle"], out["model_tyre"] = veh, tyre
+        return out
+    veh = data.get("vehicle")
+    if isinstance(veh, dict) and all(k in veh for k in MODEL_NUMBER_KEYS):
+        out["model_numbers"] = {k: check_range(f"vehicle.{k}", veh[k], 1e-3, 1e6,
+                                               context="controller.json")
+                                for k in MODEL_NUMBER_KEYS}
+    return out
+
+
+def controller_model(lateral, vehicle: VehicleParams, tyre: TyreParams
+                     ) -> tuple[VehicleParams, TyreParams]:
+    """The vehicle and tyre the controller's own models use in a loop that simulates
+    ``vehicle`` / ``tyre``: the design's (:attr:`ScheduledStateFeedback.model_vehicle`), else
+    its lateral numbers over ``vehicle``, else ``vehicle`` itself (hand-built controllers)."""
+    mv = getattr(lateral, "model_vehicle", None)
+    if mv is not None:
+        return mv, getattr(lateral, "model_tyre", None) or tyre
+    nums = getattr(lateral, "model_numbers", None)
+    if nums:
+        return dataclasses.replace(vehicle, **nums), tyre
+    return vehicle, tyre
 
 
 def _yaw_observer_model(data: dict) -> dict:

@@ -7,42 +7,8 @@ import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
-#: Fields that name or describe a parameter set but do not change the physics (not hashed).
-_NOT_PHYSICAL = ("name", "description", "tyre")
-
-
-def plant_params(vehicle: Any, tyre: Any) -> dict[str, dict[str, Any]]:
-    """Every physical vehicle and tyre parameter (names and free text left out)."""
-    from lpvlane.atomic import canonical
-
-    def fields(obj: Any) -> dict[str, Any]:
-        return {k: v for k, v in canonical(obj).items() if k not in _NOT_PHYSICAL}
-
-    return {"vehicle": fields(vehicle), "tyre": fields(tyre)}
-
-
-def plant_record(vehicle: Any, tyre: Any) -> dict[str, Any]:
-    """``{"sha256", "vehicle_name", "tyre_name", "params"}`` of a vehicle + tyre parameter set.
-
-    Two plants have the same ``sha256`` exactly when every physical parameter is equal.
-    """
-    from lpvlane.atomic import sha256_obj
-
-    params = plant_params(vehicle, tyre)
-    return {"sha256": sha256_obj(params), "vehicle_name": getattr(vehicle, "name", ""),
-            "tyre_name": getattr(tyre, "name", ""), "params": params}
-
-
-def plant_differences(recorded: dict, actual: dict, limit: int = 4) -> str:
-    """Text listing the parameters that differ between two :func:`plant_record` ``params``."""
-    diffs = []
-    for part in ("vehicle", "tyre"):
-        a, b = recorded.get(part, {}), actual.get(part, {})
-        for k in sorted(set(a) | set(b)):
-            if a.get(k) != b.get(k):
-                diffs.append(f"{part}.{k} {a.get(k)} vs {b.get(k)}")
-    more = f" and {len(diffs) - limit} more" if len(diffs) > limit else ""
-    return ", ".join(diffs[:limit]) + more
+# The plant parameter record lives with the vehicle (the controller reads it too).
+from lpvlane.vehicle.record import plant_differences, plant_params, plant_record  # noqa: F401
 
 
 def versions() -> dict[str, str]:

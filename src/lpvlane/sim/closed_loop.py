@@ -45,7 +45,7 @@ from lpvlane.control.estimator import LS_INIT, EstimatorSettings, LaneStateEstim
 from lpvlane.control.feedforward import (REF_SCHEDULED, CurvatureFeedforward,
                                          FeedforwardSettings, resolve_reference,
                                          scheduled_lead)
-from lpvlane.control.lateral import ScheduledStateFeedback
+from lpvlane.control.lateral import ScheduledStateFeedback, controller_model
 from lpvlane.control.yaw_observer import (yaw_observer_correction, yaw_observer_params,
                                           yaw_observer_propagate, yaw_observer_state)
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
@@ -269,10 +269,12 @@ def simulate(
     imu = Imu(st.imu)
     tau_a = assumed_latency_s(st)
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
-    cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
-    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre, cam_st.noise_std_m)
-    ff = (CurvatureFeedforward(lane_keeping_lpv(vehicle), lk, st.feedforward_tuning, tau_a,
-                               cam_st.noise_std_m, vehicle.steer_time_constant_s)
+    # The controller's own models are the DESIGN vehicle's, not the simulated plant's.
+    mveh, mtyre = controller_model(lateral, vehicle, tyre)
+    cf_nom, cr_nom = nominal_axle_stiffness(mveh, mtyre, st.stiffness)
+    stiff = StiffnessEstimator(mveh, cf_nom, cr_nom, st.stiffness, mtyre, cam_st.noise_std_m)
+    ff = (CurvatureFeedforward(lane_keeping_lpv(mveh), lk, st.feedforward_tuning, tau_a,
+                               cam_st.noise_std_m, mveh.steer_time_constant_s)
           if st.feedforward else None)
     steer_limit = float(lateral.steer_limit_rad)
     gains = np.asarray(lateral.scheduler.gains, float).reshape(-1, 4)
@@ -436,6 +438,7 @@ def run_meta(name, lateral, st, stop_reason, wall0, half_free, extra, engine) ->
         "control_steps": lateral.stats.steps,
         "speed_control": st.speed_control,
         "lane_free_half_width_m": half_free,
+        "controller_model": getattr(lateral, "model_source", "simulated vehicle"),
         **extra,
         "engine": engine,
     }

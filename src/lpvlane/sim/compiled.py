@@ -23,7 +23,7 @@ import numpy as np
 from lpvlane.control.estimator import LaneStateEstimator
 from lpvlane.control.feedforward import model_steer_lag_s, pack_lpv, resolve_reference
 from lpvlane.control.stiffness import StiffnessEstimator, nominal_axle_stiffness
-from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback
+from lpvlane.control.lateral import FixedGainScheduler, ScheduledStateFeedback, controller_model
 from lpvlane.control.speed import SpeedPD, plan_speed
 from lpvlane.errors import ParameterError, SchedulingError, SimulationError
 from lpvlane.lpv.membership import Membership
@@ -237,9 +237,11 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     cam = dataclasses.replace(st.camera, lookahead_m=lk)
     tau_a = assumed_latency_s(st)
     est = LaneStateEstimator(lk, st.estimator, latency_s=tau_a, dt_s=dt)
-    cf_nom, cr_nom = nominal_axle_stiffness(vehicle, tyre, st.stiffness)
-    stiff = StiffnessEstimator(vehicle, cf_nom, cr_nom, st.stiffness, tyre, cam.noise_std_m)
-    ff_coef = pack_lpv(lane_keeping_lpv(vehicle)) if st.feedforward else np.zeros(1)
+    # The controller's own models are the DESIGN vehicle's, not the simulated plant's.
+    mveh, mtyre = controller_model(lateral, vehicle, tyre)
+    cf_nom, cr_nom = nominal_axle_stiffness(mveh, mtyre, st.stiffness)
+    stiff = StiffnessEstimator(mveh, cf_nom, cr_nom, st.stiffness, mtyre, cam.noise_std_m)
+    ff_coef = pack_lpv(lane_keeping_lpv(mveh)) if st.feedforward else np.zeros(1)
     pd = SpeedPD(vehicle, st.speed_pd)
     lateral.reset()
 
@@ -270,7 +272,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_FF_MAXPREV] = st.feedforward_tuning.max_preview_m
     prm[LK.P_FF_TAU] = st.feedforward_tuning.filter_time_s(cam.noise_std_m)
     prm[LK.P_FF_LEAD] = st.feedforward_tuning.reference_lead()
-    prm[LK.P_FF_STEER_LAG] = model_steer_lag_s(vehicle.steer_time_constant_s)
+    prm[LK.P_FF_STEER_LAG] = model_steer_lag_s(mveh.steer_time_constant_s)
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
      bx_bits) = _schedule_arrays(lateral)
