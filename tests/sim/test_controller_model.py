@@ -98,3 +98,32 @@ def test_loops_model_the_design_vehicle_on_a_payload_plant(engine):
     assert runs[True].meta["controller_model"].startswith("design plant record")
     assert runs[False].meta["controller_model"].startswith("simulated vehicle")
     assert not np.allclose(runs[True]["steer_ff_rad"], runs[False]["steer_ff_rad"])
+
+
+def test_sensors_and_lane_errors_stay_on_the_body_with_a_payload():
+    """with_payload keeps the body reference point at the unloaded CG; both loops measure the
+    camera, the IMU and the logged lane errors there (not at the loaded mass centre) and agree."""
+    from lpvlane.vehicle.params import with_payload
+
+    boot = with_payload(VEH, 300.0, -1.6, -0.1)
+    assert boot.reference_point_x_m == pytest.approx(boot.lf_m - VEH.lf_m, abs=1e-12)
+    assert boot.reference_point_x_m > 0.3  # the CG moved 0.34 m back
+    road = Road([Straight(40.0), Clothoid(20.0, 0.0, 1 / 80), Arc(40.0, 80.0),
+                 Straight(20.0)], name="short")
+    runs = {}
+    for engine in ("python", "compiled"):
+        lat = collection_controller(VEH, TYRE, 50 / 3.6)
+        lat.model_vehicle, lat.model_tyre = VEH, TYRE
+        runs[engine] = simulate(boot, TYRE, road, lat, ClosedLoopSettings(),
+                                cruise_speed_mps=13.0, engine=engine)
+    py, co = runs["python"], runs["compiled"]
+    assert np.max(np.abs(py["e_y_m"] - co["e_y_m"])) < 1e-9
+    rx = boot.reference_point_x_m
+    for i in range(0, len(py["t_s"]), 200):  # logged e_y = offset of the body point
+        psi = py["psi_rad"][i]
+        pr = road.project_fast(py["x_m"][i] + rx * np.cos(psi), py["y_m"][i] + rx * np.sin(psi),
+                               psi, py["s_m"][i])
+        assert py["e_y_m"][i] == pytest.approx(pr.lateral_m, abs=1e-9)
+        cg = road.project_fast(py["x_m"][i], py["y_m"][i], psi, py["s_m"][i])
+        if abs(psi - road.heading(py["s_m"][i])) > 1e-3:
+            assert abs(cg.lateral_m - pr.lateral_m) > 1e-5  # the CG is elsewhere

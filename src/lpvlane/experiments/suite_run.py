@@ -224,7 +224,7 @@ def _base_row(sc: Scenario, ctrl: str, design: str, road, loop_overrides: dict,
     dveh, _ = build_vehicle(design_vehicle_spec(spec))
     sp, se = spec["speed"], spec["sensing"]
     run_key = sha256_obj({"scenario": sc.name, "spec": spec, "controller": controller_hash,
-                          "loop": loop_overrides, "version": 2})[:16]
+                          "loop": loop_overrides, "version": 3})[:16]
     kph = sp.get("kph") if sp["mode"] == "constant" else sp.get("cruise_kph", 80.0)
     return {
         "scenario": sc.name, "family": sc.family, "controller": ctrl, "design": design,

@@ -36,15 +36,15 @@ from lpvlane.road import _kernel as RK
 (P_DT, P_LK, P_S_END, P_CAM_PERIOD, P_CAM_LAT, P_CAM_RANGE, P_CAM_SCALE, P_IMU_BIAS,
  P_STIFF_REL, P_STEER_LIM, P_MEM_TOL, P_CRUISE, P_DT_PLANT, P_WINDOW, P_LANE_BOUND,
  P_CAM_TIMEOUT, P_TAU_ASSUMED, P_FF_PREVIEW, P_FF_MAXPREV, P_FF_TAU, P_FF_STEER_LAG,
- P_FF_LEAD, P_BLEND_LO, P_BLEND_HI) = range(24)
-N_PRM = 24
+ P_FF_LEAD, P_BLEND_LO, P_BLEND_HI, P_REF_X) = range(25)
+N_PRM = 25
 (Q_NSTEPS, Q_NSUB, Q_METHOD, Q_LOG_EVERY, Q_MEMKIND, Q_RAISE, Q_CAM_NOISE, Q_IMU_NOISE,
  Q_STIFF_NOISE, Q_USE_TRUE, Q_SPEED_CONTROL, Q_NBUF, Q_ESTIMATED, Q_FF, Q_FF_REF, Q_BLEND,
  Q_YAW_OBS) = range(17)
 N_IP = 17
 (W_SHINT, W_TPLANT, W_STEER, W_FX, W_TFRAME, W_LAST_FRAME_T, W_KAPPA_FF, W_KAPPA_NOW,
- W_DKAPPA_NOW) = range(9)
-N_WS = 9
+ W_DKAPPA_NOW, W_RPREV) = range(10)
+N_WS = 10
 (I_K, I_ROW, I_LASTK, I_J0, I_STEPS, I_SAT, I_OUT, I_NEVAL, I_PSTATUS, I_NOISE_K0,
  I_NEED_FRAME, I_HAS_XI, I_FF_SINGULAR, I_FF_SAT) = range(14)
 N_WI = 14
@@ -123,12 +123,17 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         if k % log_every == 0 and wi[I_ROW] >= log.shape[1]:
             wi[I_K] = k
             return R_LOG_FULL
-        x = xp[PK.S_X]
-        y = xp[PK.S_Y]
+        # Sensors and lane errors at the body reference point, P_REF_X ahead of the CG
+        # (VehicleParams.reference_point_x_m; 0 unless a payload moved the CG).
         psi = xp[PK.S_PSI]
         vx = xp[PK.S_VX]
-        vy = xp[PK.S_VY]
         r = xp[PK.S_R]
+        refx = prm[P_REF_X]
+        x = xp[PK.S_X] + refx * math.cos(psi)
+        y = xp[PK.S_Y] + refx * math.sin(psi)
+        vy = xp[PK.S_VY] + refx * r
+        rdot = (r - ws[W_RPREV]) / dt if math.isfinite(ws[W_RPREV]) else 0.0
+        ay_m = aux[PK.A_AY] + refx * rdot
         s_m, lat, he, kap, _ = RK.project_hint(geo, x, y, psi, ws[W_SHINT], prm[P_WINDOW])
         ws[W_SHINT] = s_m
         if s_m >= prm[P_S_END]:
@@ -175,14 +180,14 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         r_meas = r + prm[P_IMU_BIAS]
         r_meas = r_meas + (imu_noise[k] if ip[Q_IMU_NOISE] != 0 else 0.0)
         if held[RK.F_VALID] != 0.0:
-            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, ay_m,
                                 1.0, held[H_TIME], held[RK.F_EY], held[RK.F_EPSI],
                                 held[RK.F_EYL], held[RK.F_EPSIL], held[RK.F_KAPPA],
                                 held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                 held[RK.F_C0 + 3], xhat)
         else:
             nan = math.nan
-            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, aux[PK.A_AY],
+            lane_estimator_fuse(est_state, est_hist, est_params, dt, r_meas, vx, ay_m,
                                 0.0, nan, 0.0, 0.0, 0.0, 0.0, 0.0, nan, nan, nan, nan, xhat)
         de_y_true = vy * math.cos(he) + vx * math.sin(he)
         if ip[Q_USE_TRUE] != 0:
@@ -194,7 +199,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             for i in range(4):
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
-        stiffness_estimator_step(stf_state, stf_params, dt, r_meas, aux[PK.A_AY],
+        stiffness_estimator_step(stf_state, stf_params, dt, r_meas, ay_m,
                                  aux[PK.A_AX], xp[PK.S_DELTA], vx, xhat[1], xhat[2],
                                  1.0 if est_state[LS_INIT] > 0.5 else 0.0, c_est)
         cf_true = aux[PK.A_CF]
@@ -319,6 +324,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             _log_row(log[:, wi[I_ROW]], ws[W_TPLANT], xp, aux, vals, kappa_ff)
             wi[I_ROW] += 1
         # --- plant ---------------------------------------------------------------------------
+        ws[W_RPREV] = r
         status, done = PK.integrate(xp, delta, fx, n_sub, prm[P_DT_PLANT], ip[Q_METHOD], pp,
                                     tc, work, aux)
         ws[W_TPLANT] += done * prm[P_DT_PLANT]

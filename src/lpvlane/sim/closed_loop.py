@@ -306,10 +306,19 @@ def simulate(
     lane_width = st.lane_width_m or float(getattr(road, "lane_width_m", 3.5))
     half_free = 0.5 * (lane_width - vehicle.width_m)
     stop_reason = "max_duration"
+    refx = vehicle.reference_point_x_m
+    r_prev = math.nan  # no previous yaw rate: r' = 0 on the first step
     try:
         for k in range(n_steps):
             t = k * dt
-            pr = road.project_fast(ro.x_m, ro.y_m, ro.psi_rad, s_hint)
+            # Sensors and lane errors at the body reference point, refx ahead of the CG
+            # (VehicleParams.reference_point_x_m; 0 unless a payload moved the CG).
+            px = ro.x_m + refx * math.cos(ro.psi_rad)
+            py = ro.y_m + refx * math.sin(ro.psi_rad)
+            vy_ref = ro.vy_mps + refx * ro.yaw_rate_radps
+            rdot = (ro.yaw_rate_radps - r_prev) / dt if math.isfinite(r_prev) else 0.0
+            ay_m = ro.ay_mps2 + refx * rdot
+            pr = road.project_fast(px, py, ro.psi_rad, s_hint)
             s_hint = pr.s_m
             if pr.s_m >= s_end:
                 stop_reason = "road_end"
@@ -317,8 +326,8 @@ def simulate(
             if abs(pr.lateral_m) > st.lane_bound_m:
                 stop_reason = "lane_bound"
                 break
-            e_yl_true, e_psil_true = _lookahead_truth(road, ro.x_m, ro.y_m, ro.psi_rad, lk, pr.s_m)
-            frame = camera.measure(t, (ro.x_m, ro.y_m, ro.psi_rad), s_hint_m=pr.s_m)
+            e_yl_true, e_psil_true = _lookahead_truth(road, px, py, ro.psi_rad, lk, pr.s_m)
+            frame = camera.measure(t, (px, py, ro.psi_rad), s_hint_m=pr.s_m)
             if frame.valid and frame.time_s != last_frame_time:
                 last_frame_time = frame.time_s
                 t_frame = t
@@ -329,12 +338,12 @@ def simulate(
                     f"latency_s = {st.camera.latency_s:g})", t)
             r_meas = imu.measure(ro.yaw_rate_radps)
             vx = ro.vx_mps  # > min_speed_mps > 0, guaranteed by the plant
-            x_hat = est.update(t, dt, frame, r_meas, vx, ro.ay_mps2)
-            de_y_true = ro.vy_mps * math.cos(pr.heading_error_rad) + ro.vx_mps * math.sin(pr.heading_error_rad)
+            x_hat = est.update(t, dt, frame, r_meas, vx, ay_m)
+            de_y_true = vy_ref * math.cos(pr.heading_error_rad) + ro.vx_mps * math.sin(pr.heading_error_rad)
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
 
-            cf_est, cr_est = stiff.update(dt, r_meas, ro.ay_mps2, ro.steer_rad, vx,
+            cf_est, cr_est = stiff.update(dt, r_meas, ay_m, ro.steer_rad, vx,
                                           float(x_hat[1]), float(x_hat[2]),
                                           est.state[LS_INIT] > 0.5, ro.ax_mps2)
             cf_true, cr_true = ro.cf_axle_nprad, ro.cr_axle_nprad
@@ -387,6 +396,7 @@ def simulate(
                     steer, fx, v_des, vx, cf_true, cf_true / vx, cr_true, cr_true / vx,
                     float(np.min(xi)) if xi is not None else 1.0, cf, cr, cf_est, cr_est,
                     steer_ff, kappa_ff])
+            r_prev = ro.yaw_rate_radps
             ro = plant.step(steer, fx, dt)
     except LpvlaneError as exc:  # the plant's SimulationError, or a controller/sensor error
         t_fail = exc.time_s if isinstance(exc, SimulationError) else k * dt

@@ -273,6 +273,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     prm[LK.P_FF_TAU] = st.feedforward_tuning.filter_time_s(cam.noise_std_m)
     prm[LK.P_FF_LEAD] = st.feedforward_tuning.reference_lead()
     prm[LK.P_FF_STEER_LAG] = model_steer_lag_s(mveh.steer_time_constant_s)
+    prm[LK.P_REF_X] = vehicle.reference_point_x_m
 
     (kind, raise_flag, tol, m_off, m_scale, m_us, sx_t, sx_q, sx_v, bx_lo, bx_inv,
      bx_bits) = _schedule_arrays(lateral)
@@ -298,6 +299,7 @@ def simulate_compiled(vehicle, tyre, road, lateral, settings, *, cruise_speed_mp
     wi[LK.I_LASTK] = -1
     ws[LK.W_TFRAME] = st.camera.latency_s  # the first frame is due then
     ws[LK.W_LAST_FRAME_T] = math.nan
+    ws[LK.W_RPREV] = math.nan  # no previous yaw rate: r' = 0 on the first step
     # Noise streams of the sensors (lpvlane.road.camera.Imu, the loop's stiffness noise).
     one = np.zeros(1)
     imu_noise = (np.random.default_rng(st.imu.seed).normal(

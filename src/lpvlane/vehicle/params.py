@@ -58,6 +58,11 @@ class VehicleParams:
         Aerodynamic drag area C_d A [m^2].
     rolling_resistance_coeff : float
         Rolling-resistance coefficient f_r [-].
+    reference_point_x_m : float
+        Body reference point forward of the CG [m], [-3, 3]: where the camera's look-ahead
+        and the IMU are referenced and the lane errors are measured. 0 for a vehicle as
+        specified (the reference point is its CG); :func:`with_payload` keeps it at the
+        unloaded CG, since a payload moves the mass centre, not the sensors.
     lookahead_m : float
         Look-ahead distance L of the lane-keeping error model [m].
     width_m : float
@@ -94,6 +99,7 @@ class VehicleParams:
     rolling_resistance_coeff: float = 0.012
     lookahead_m: float = 10.0
     width_m: float = 1.8
+    reference_point_x_m: float = 0.0
     tyre: str = "pac2002_205_60r15"
     description: str = ""
 
@@ -121,6 +127,7 @@ class VehicleParams:
                     context=ctx)
         check_range("lookahead_m", self.lookahead_m, 0.0, 60.0, context=ctx)
         check_range("width_m", self.width_m, 0.5, 3.0, context=ctx)
+        check_range("reference_point_x_m", self.reference_point_x_m, -3.0, 3.0, context=ctx)
         if self.roll_stiffness_nmprad <= self.sprung_mass_kg * GRAVITY_MPS2 * self.h_rc_m:
             raise ParameterError(
                 "roll_stiffness_front_nmprad + roll_stiffness_rear_nmprad",
@@ -217,7 +224,9 @@ def with_payload(veh: VehicleParams, payload_kg: float = 0.0, payload_x_m: float
     * ``yaw_inertia_kgm2`` (about the new CG, parallel-axis theorem):
       ``I_z + m dx^2 + m_p (x_p - dx)^2``;
     * ``roll_inertia_kgm2`` (sprung mass about its own new CG):
-      ``I_x + m_s dz_s^2 + m_p (z_p,abs - h_s')^2``.
+      ``I_x + m_s dz_s^2 + m_p (z_p,abs - h_s')^2``;
+    * ``reference_point_x_m`` decreases by ``dx``: the body reference point (camera, IMU,
+      lane errors) stays where it was on the body, now ``-dx`` ahead of the new CG.
 
     The payload's own inertia about its centre is neglected (a point mass). The result is
     validated (e.g. the roll axis must stay below the sprung CG). Parameters in SI units; the
@@ -248,7 +257,9 @@ def with_payload(veh: VehicleParams, payload_kg: float = 0.0, payload_x_m: float
         return veh
     return veh.replace(name=name, mass_kg=m, sprung_mass_kg=ms, lf_m=lf, lr_m=lr,
                        cg_height_m=h, sprung_cg_height_m=hs, yaw_inertia_kgm2=iz,
-                       roll_inertia_kgm2=ix)
+                       roll_inertia_kgm2=ix,
+                       # the sensors stay on the body: the CG moved dx = lf - lf' forward
+                       reference_point_x_m=veh.reference_point_x_m - (veh.lf_m - lf))
 
 
 def vehicle(name_or_path: str | Path = "bmw_320i", **overrides: object) -> VehicleParams:

@@ -11,6 +11,8 @@ from typing import Any
 
 #: Fields that name or describe a parameter set but do not change the physics (not hashed).
 _NOT_PHYSICAL = ("name", "description", "tyre")
+#: Parameters added after records were written, with their neutral value (see plant_params).
+_ADDED_LATER = {"reference_point_x_m": 0.0}
 
 
 def plant_params(vehicle: Any, tyre: Any) -> dict[str, dict[str, Any]]:
@@ -18,7 +20,13 @@ def plant_params(vehicle: Any, tyre: Any) -> dict[str, dict[str, Any]]:
     from lpvlane.atomic import canonical
 
     def fields(obj: Any) -> dict[str, Any]:
-        return {k: v for k, v in canonical(obj).items() if k not in _NOT_PHYSICAL}
+        out = {k: v for k, v in canonical(obj).items() if k not in _NOT_PHYSICAL}
+        # A parameter added after records were written is left out at its neutral value, so
+        # the records (and hashes) of the vehicles as specified stay what they were.
+        for k, neutral in _ADDED_LATER.items():
+            if out.get(k) == neutral:
+                out.pop(k)
+        return out
 
     return {"vehicle": fields(vehicle), "tyre": fields(tyre)}
 
