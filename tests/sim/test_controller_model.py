@@ -127,3 +127,15 @@ def test_sensors_and_lane_errors_stay_on_the_body_with_a_payload():
         cg = road.project_fast(py["x_m"][i], py["y_m"][i], psi, py["s_m"][i])
         if abs(psi - road.heading(py["s_m"][i])) > 1e-3:
             assert abs(cg.lateral_m - pr.lateral_m) > 1e-5  # the CG is elsewhere
+
+
+def test_design_model_of_an_older_file_without_later_parameters():
+    """A record written before a parameter existed (here: without width_m) is read with the
+    parameter's default; its hash is checked over the parameters as written."""
+    from lpvlane.atomic import sha256_obj
+
+    old = _json()
+    del old["plant"]["params"]["vehicle"]["width_m"]
+    old["plant"]["sha256"] = sha256_obj(old["plant"]["params"])
+    m = design_model(old)
+    assert m["model_vehicle"].mass_kg == VEH.mass_kg

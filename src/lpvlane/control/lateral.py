@@ -262,12 +262,18 @@ def design_model(data: dict) -> dict:
     :class:`ScheduledStateFeedback` from controller.json: the ``plant`` record's parameters
     (checked against the record's own hash, so a hand-edited record is refused), else the
     ``vehicle`` numbers, else nothing."""
-    from lpvlane.vehicle.record import plant_record
+    from lpvlane.atomic import sha256_obj
 
     out = {"model_vehicle": None, "model_tyre": None, "model_numbers": None}
     rec = data.get("plant")
     params = rec.get("params") if isinstance(rec, dict) else None
     if isinstance(params, dict) and "vehicle" in params and "tyre" in params:
+        # The hash is over the parameters as written (a file of an older lpvlane may lack
+        # parameters added since; they take their defaults below).
+        if sha256_obj(params) != rec.get("sha256"):
+            raise ParameterError("plant.sha256", str(rec.get("sha256"))[:12],
+                                 "the hash of plant.params (the record was edited)",
+                                 "controller.json")
         try:
             veh = VehicleParams(name=str(rec.get("vehicle_name") or "design"),
                                 tyre=str(rec.get("tyre_name") or ""), **params["vehicle"])
@@ -275,10 +281,6 @@ def design_model(data: dict) -> dict:
         except TypeError as exc:  # an unknown or missing parameter name
             raise ParameterError("plant.params", str(exc), "the vehicle and tyre parameters "
                                  "written by `lpvlane design`", "controller.json") from None
-        if plant_record(veh, tyre)["sha256"] != rec.get("sha256"):
-            raise ParameterError("plant.sha256", str(rec.get("sha256"))[:12],
-                                 "the hash of plant.params (the record was edited)",
-                                 "controller.json")
         out["model_vehicle"], out["model_tyre"] = veh, tyre
         return out
     veh = data.get("vehicle")
