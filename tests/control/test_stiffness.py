@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from lpvlane.control.stiffness import (SS_PFF, StiffnessEstimator, StiffnessSettings,
-                                       nominal_axle_stiffness)
+from lpvlane.control.stiffness import (SS_GF, SS_GR, SS_PFF, StiffnessEstimator,
+                                       StiffnessSettings, nominal_axle_stiffness)
 from lpvlane.errors import ParameterError
 from lpvlane.road.presets import arc
 from lpvlane.sim import ClosedLoopSettings, run_metrics, simulate
@@ -125,3 +125,44 @@ def test_load_scheduled_nominal_follows_the_braking_load_transfer():
     assert cf == pytest.approx(axle_cornering_stiffness(spec, (ff + d) / 2, (ff + d) / 2), 1e-9)
     assert cr == pytest.approx(axle_cornering_stiffness(spec, (fr - d) / 2, (fr - d) / 2), 1e-9)
     assert cf > 1.02 * CF0 and cr < 0.98 * CR0 and est.updates == 0
+
+
+def _entry(est, ahead_ratio, n_ramp=200, vx=15.0, r_end=0.15):
+    """A 2 s curve-entry ramp (yaw rate growing linearly, a_y = V r; the steadiness gate
+    opens only after 2.5 s) with the lane's curvature ahead ``ahead_ratio`` times the
+    path curvature ``r / V``; returns the number of updates during the ramp."""
+    for k in range(n_ramp):
+        r = r_end * (k + 1) / n_ramp
+        est.update(0.01, r, vx * r, 0.2 * r, vx, 0.0, 0.0, True,
+                   kappa_ahead_1pm=ahead_ratio * r / vx)
+    return est.updates
+
+
+TRANSIENT = StiffnessSettings(vy_transient_rate_1ps=1.0, prior_correlation=0.9)
+
+
+def test_rear_slip_learned_in_a_curve_entry_not_in_a_lane_change():
+    """Opt-in: regression 2 (the kinematic rear slip) also updates in a curve-entry transient
+    when the lane ahead keeps curving the same way; not when it curves back (a lane change) or
+    straightens, not without a camera curvature, not by default."""
+    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), 1.5) > 50
+    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), -1.0) == 0  # curves back
+    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), 0.3) == 0  # straightens
+    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), math.nan) == 0  # no frame
+    assert _entry(StiffnessEstimator(VEH, CF0, CR0), 1.5) == 0  # the default: steady only
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.9])
+def test_prior_correlation_carries_the_front_with_a_rear_only_update(rho):
+    """A rear-only (regression 2) update moves the front compliance through the prior
+    correlation, in the same direction (the tyre condition acts on all four tyres alike);
+    uncorrelated it leaves the front alone."""
+    est = StiffnessEstimator(VEH, CF0, CR0, StiffnessSettings(vy_transient_rate_1ps=1.0,
+                                                              prior_correlation=rho))
+    assert _entry(est, 1.5) > 50
+    gf, gr = est.state[SS_GF], est.state[SS_GR]
+    assert abs(gr - 1.0) > 0.01
+    if rho == 0.0:
+        assert gf == 1.0
+    else:
+        assert (gf - 1.0) * (gr - 1.0) > 0.0 and abs(gf - 1.0) > 0.5 * rho * abs(gr - 1.0)

@@ -34,6 +34,23 @@ of ``v_y`` bias the regressions there by 5-15 %, which the filter, fed at 100 Hz
 errors, took for information (a lane change moved the estimate by 5-13 % and doubled the
 feed-forward's RMS e_y). The relative threshold lets the end of a curve-entry clothoid count.
 
+Opt-in: the rear slip in curve entries (``vy_transient_rate_1ps``, ``vy_ahead_ratio``,
+``prior_correlation``). Regression 2 needs no quasi-static slip model: ``alpha_r`` is
+kinematic and ``F_r`` the rigid-body balance; through a curve-entry clothoid it stays within
+3 % of the tyres' own ``F_r / C_r`` (the camera-derived one within 4 %) while regression 1 is
+useless there (its signal falls to 0.1 mrad and its ratio to the model swings from 0.9 to -4).
+With the option it also updates outside steady cornering while ``|r'| <= rate |r|`` and the
+lane's curvature at :data:`AHEAD_SHARE` of the camera's range (the loops pass it as
+``kappa_ahead_1pm``) has the path's sign and at least ``vy_ahead_ratio`` of its size -- a
+curve entry, not a lane change (whose curvature ahead turns back) or a curve's end. With the
+prior correlation (0.9: a common 30 % tyre-condition std with about 10 % per axle) the rear
+update carries the front along, so the model's understeer is not distorted. Measured
+(session 14, docs/synthesis.md section 17; 1.0 1/s, 0.5, 0.9): tyres 20 % soft on R 80 m,
+lpv-reduced-robust 15.0 -> 7.1 mm, lti-robust 11.7 -> 9.9 mm; but issue #12's "estimated
+within 10 % of true scheduling" falls from 90.8 % to 86.2 % of the standard suite (long lane
+changes at 90-110 km/h, where the camera sees the turn back too late, and R 40 m arcs), so it
+is not the default.
+
 Tried and rejected: identifying only the understeer combination (regression 1) with the
 front/rear ratio from the prior (a prior correlation of 0.9-0.97 between ``g_f`` and ``g_r``):
 the effective front/rear ratio in curves is not the nominal's (load transfer, the tyres'
@@ -144,9 +161,12 @@ SS_SIZE = 27
 (SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
  SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
  SP_RDREL, SP_TSTEADY, SP_LOAD, SP_HCG, SP_FZF0, SP_FZR0, SP_LTF, SP_LTR, SP_SCF,
- SP_SCR, SP_VSCALE) = range(30)
+ SP_SCR, SP_VSCALE, SP_VY_RDREL, SP_RHO, SP_AHEAD) = range(33)
+#: Where the loops read the lane's curvature ahead for the estimator (``kappa_ahead_1pm``): this
+#: share of the camera's detection range (inside the fitted view, clear of its noisier far end).
+AHEAD_SHARE = 0.75
 #: The spec tyre's coefficient array (:meth:`TyreParams.as_array`) follows the fixed slots.
-SP_TYRE = 30
+SP_TYRE = 33
 
 
 @dataclass(frozen=True)
@@ -179,6 +199,16 @@ class StiffnessSettings:
         (``r'`` low-passed over ``steady_s``) [1/s], [0, 100].
     steady_s : the cornering must have been steady this long, also the time constant of the
         ``r'`` low-pass [s], [0, 10].
+    vy_transient_rate_1ps : opt-in; regression 2 (the rear slip from the camera-derived
+        ``v_y``) also updates outside steady cornering while ``|r'| <= vy_transient_rate_1ps
+        |r|`` (the same low-passed ``r'``) and the lane ahead keeps curving the same way
+        (``vy_ahead_ratio``) [1/s], [0, 100], or None (only in steady cornering).
+    vy_ahead_ratio : for those transient updates the lane's curvature at
+        :data:`AHEAD_SHARE` of the camera's range must have the sign of the path curvature
+        ``r / V_x`` and at least this share of it [-], [0, 10] (0: the sign only).
+    prior_correlation : correlation of the front and rear normalised compliances in the
+        prior and in the random walk [-], [0, 0.99]; with it a rear-only update carries the
+        front along (the tyre condition acts on all four tyres alike).
     load_scheduled_nominal : nominal stiffness at the quasi-static tyre loads of the measured
         ``a_x``, ``a_y`` (true) or at the static loads (false).
     initial_std_rel : prior and largest std of the normalised compliance [-], (0, 2].
@@ -202,6 +232,9 @@ class StiffnessSettings:
     vy_max_curvature_1pm: float = 0.014
     steady_rate_1ps: float = 0.5
     steady_s: float = 0.5
+    vy_transient_rate_1ps: float | None = None
+    vy_ahead_ratio: float = 0.5
+    prior_correlation: float = 0.0
     load_scheduled_nominal: bool = True
     initial_std_rel: float = 0.3
     random_walk_rel: float = 0.05
@@ -231,6 +264,11 @@ class StiffnessSettings:
         check_range("vy_max_curvature_1pm", self.vy_max_curvature_1pm, 0.0, 1.0, context=c)
         check_range("steady_rate_1ps", self.steady_rate_1ps, 0.0, 100.0, context=c)
         check_range("steady_s", self.steady_s, 0.0, 10.0, context=c)
+        if self.vy_transient_rate_1ps is not None:
+            check_range("vy_transient_rate_1ps", self.vy_transient_rate_1ps, 0.0, 100.0,
+                        context=c)
+        check_range("vy_ahead_ratio", self.vy_ahead_ratio, 0.0, 10.0, context=c)
+        check_range("prior_correlation", self.prior_correlation, 0.0, 0.99, context=c)
         if not isinstance(self.load_scheduled_nominal, bool):
             raise ParameterError("load_scheduled_nominal", self.load_scheduled_nominal,
                                  "true or false", c)
@@ -331,6 +369,9 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_SIGMA_PSI] = st.sigma_heading_rad
     p[SP_RDREL] = st.steady_rate_1ps
     p[SP_TSTEADY] = st.steady_s
+    p[SP_VY_RDREL] = -1.0 if st.vy_transient_rate_1ps is None else st.vy_transient_rate_1ps
+    p[SP_AHEAD] = st.vy_ahead_ratio
+    p[SP_RHO] = st.prior_correlation
     if load:
         ff, fr = vehicle.static_axle_loads_n
         p[SP_LOAD] = 1.0
@@ -350,7 +391,7 @@ def _reset_nominal(state: np.ndarray, params: np.ndarray) -> None:
     state[SS_GF] = 1.0
     state[SS_GR] = 1.0
     state[SS_PFF] = p0
-    state[SS_PFR] = 0.0
+    state[SS_PFR] = params[SP_RHO] * p0
     state[SS_PRR] = p0
 
 
@@ -407,7 +448,8 @@ def _kf_update(state: np.ndarray, h0: float, h1: float, resid: float, var: float
 def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
                              yaw_rate_radps: float, ay_mps2: float, ax_mps2: float,
                              steer_rad: float, speed_mps: float, de_y_mps: float,
-                             e_psi_rad: float, lane_valid: float, out: np.ndarray) -> None:
+                             e_psi_rad: float, lane_valid: float, kappa_ahead_1pm: float,
+                             out: np.ndarray) -> None:
     """One control step of the stiffness estimator (layouts in the module docstring)."""
     m = params[SP_M]
     iz = params[SP_IZ]
@@ -467,6 +509,7 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
     p0 = params[SP_P0] * params[SP_P0]
     q = params[SP_Q] * params[SP_Q] * dt_s
     state[SS_PFF] += q
+    state[SS_PFR] += params[SP_RHO] * q
     state[SS_PRR] += q
     big = max(state[SS_PFF], state[SS_PRR]) / p0
     if big > 1.0:
@@ -484,8 +527,17 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         state[SS_STEADY] += dt_s
     else:
         state[SS_STEADY] = 0.0
+    steady = state[SS_STEADY] >= params[SP_TSTEADY] - 0.5 * dt_s
+    # Regression 2 also in a curve-entry transient (opt-in, SP_VY_RDREL >= 0): slow enough,
+    # and the lane ahead keeps curving the same way (not a lane change, not a curve's end).
+    vy_gate = False
+    if not steady and params[SP_VY_RDREL] >= 0.0 and math.isfinite(kappa_ahead_1pm):
+        kp = state[SS_R2] / vx
+        vy_gate = (abs(state[SS_RDS]) <= params[SP_VY_RDREL] * abs(state[SS_R2])
+                   and kappa_ahead_1pm * kp > 0.0
+                   and abs(kappa_ahead_1pm) >= params[SP_AHEAD] * abs(kp))
     if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
-            and state[SS_STEADY] >= params[SP_TSTEADY] - 0.5 * dt_s
+            and (steady or vy_gate)
             and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):
         ff = (m * lr * ayf + iz * rdot) / wb
         fr = (m * lf * ayf - iz * rdot) / wb
@@ -499,9 +551,13 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
         h1 = -fr * wr0
         y1 = 0.5 * (state[SS_ZA2] + state[SS_ZA2P])
         vs = params[SP_VSCALE]
-        _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR], vs * sig * sig)
+        updated = steady
+        if steady:
+            _kf_update(state, h0, h1, y1 - h0 * state[SS_GF] - h1 * state[SS_GR],
+                       vs * sig * sig)
         if (params[SP_USE_VY] > 0.5 and lane_valid > 0.5
                 and abs(state[SS_R2]) <= params[SP_VY_KMAX] * vx):
+            updated = True
             # Regression 2: alpha_r = F_r w_r with the camera-derived lateral velocity.
             h1 = fr * wr0
             y2 = 0.5 * (state[SS_ZR2] + state[SS_ZR2P])
@@ -509,7 +565,8 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
             sp = params[SP_SIGMA_PSI]
             _kf_update(state, 0.0, h1, y2 - h1 * state[SS_GR],
                        vs * (sig * sig + sv * sv + sp * sp))
-        state[SS_UPDATES] += 1.0
+        if updated:
+            state[SS_UPDATES] += 1.0
     # Fallback and bounds (g is a compliance ratio: stiffness = nominal / g).
     ok = (math.isfinite(state[SS_GF]) and math.isfinite(state[SS_GR])
           and math.isfinite(state[SS_PFF]) and math.isfinite(state[SS_PFR])
@@ -563,13 +620,14 @@ class StiffnessEstimator:
 
     def update(self, dt_s: float, yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
                speed_mps: float, de_y_mps: float = 0.0, e_psi_rad: float = 0.0,
-               lane_valid: bool = False, ax_mps2: float = 0.0) -> tuple[float, float]:
+               lane_valid: bool = False, ax_mps2: float = 0.0,
+               kappa_ahead_1pm: float = math.nan) -> tuple[float, float]:
         """Advance one step; returns the estimate (2C_f, 2C_r) [N/rad] at the current loads."""
         stiffness_estimator_step(self.state, self.params, float(dt_s), float(yaw_rate_radps),
                                  float(ay_mps2), float(ax_mps2), float(steer_rad),
                                  float(speed_mps),
                                  float(de_y_mps), float(e_psi_rad), 1.0 if lane_valid else 0.0,
-                                 self._out)
+                                 float(kappa_ahead_1pm), self._out)
         return float(self._out[0]), float(self._out[1])
 
     @property

@@ -43,13 +43,14 @@ import numpy as np
 
 from lpvlane.control.estimator import LS_INIT, EstimatorSettings, LaneStateEstimator
 from lpvlane.control.feedforward import (REF_SCHEDULED, CurvatureFeedforward,
-                                         FeedforwardSettings, resolve_reference,
+                                         FeedforwardSettings, curvature_at, resolve_reference,
                                          scheduled_lead)
 from lpvlane.control.lateral import ScheduledStateFeedback, controller_model
 from lpvlane.control.yaw_observer import (yaw_observer_correction, yaw_observer_params,
                                           yaw_observer_propagate, yaw_observer_state)
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
-from lpvlane.control.stiffness import StiffnessEstimator, StiffnessSettings, nominal_axle_stiffness
+from lpvlane.control.stiffness import (AHEAD_SHARE, StiffnessEstimator, StiffnessSettings,
+                                      nominal_axle_stiffness)
 from lpvlane.errors import LpvlaneError, ParameterError, SimulationError
 from lpvlane.plant import PlantSettings, SimResult, VehiclePlant
 from lpvlane.road.camera import CameraSettings, Imu, ImuSettings, LaneCamera
@@ -343,9 +344,15 @@ def simulate(
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
 
+            kappa_ahead = math.nan  # the lane's curvature near the far end of the view
+            if frame is not None and frame.valid:
+                c = frame.coefficients
+                kappa_ahead = float(curvature_at(float(c[0]), float(c[1]), float(c[2]),
+                                                 float(c[3]),
+                                                 AHEAD_SHARE * st.camera.detection_range_m))
             cf_est, cr_est = stiff.update(dt, r_meas, ay_m, ro.steer_rad, vx,
                                           float(x_hat[1]), float(x_hat[2]),
-                                          est.state[LS_INIT] > 0.5, ro.ax_mps2)
+                                          est.state[LS_INIT] > 0.5, ro.ax_mps2, kappa_ahead)
             cf_true, cr_true = ro.cf_axle_nprad, ro.cr_axle_nprad
             if estimated:
                 cf, cr = cf_est, cr_est
