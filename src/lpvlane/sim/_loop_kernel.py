@@ -26,7 +26,7 @@ from lpvlane.control.feedforward import (REF_SCHEDULED, REF_STEADY, curvature_at
                                          feedforward_command, scheduled_lead)
 from lpvlane.control.lateral import blend_gains, blend_weight, gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
-from lpvlane.control.stiffness import AHEAD_SHARE, stiffness_estimator_step
+from lpvlane.control.stiffness import AHEAD_SHARE, SP_VY_RDREL, stiffness_estimator_step
 from lpvlane.control.yaw_observer import yaw_observer_correction, yaw_observer_propagate
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
@@ -199,9 +199,10 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             for i in range(4):
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
-        # The lane's curvature near the far end of the camera's view (NaN without a frame).
+        # The lane's curvature near the far end of the camera's view, for the estimator's
+        # opt-in transient update (NaN without a frame or without the option).
         kappa_ahead = math.nan
-        if held[RK.F_VALID] != 0.0:
+        if held[RK.F_VALID] != 0.0 and stf_params[SP_VY_RDREL] >= 0.0:
             kappa_ahead = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
                                        held[RK.F_C0 + 3], AHEAD_SHARE * prm[P_CAM_RANGE])
         stiffness_estimator_step(stf_state, stf_params, dt, r_meas, ay_m,

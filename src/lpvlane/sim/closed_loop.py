@@ -308,6 +308,7 @@ def simulate(
     half_free = 0.5 * (lane_width - vehicle.width_m)
     stop_reason = "max_duration"
     refx = vehicle.reference_point_x_m
+    transient_vy = st.stiffness.vy_transient_rate_1ps is not None
     r_prev = math.nan  # no previous yaw rate: r' = 0 on the first step
     try:
         for k in range(n_steps):
@@ -344,8 +345,9 @@ def simulate(
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
 
-            kappa_ahead = math.nan  # the lane's curvature near the far end of the view
-            if frame is not None and frame.valid:
+            # The lane's curvature near the far end of the view (the estimator's opt-in).
+            kappa_ahead = math.nan
+            if transient_vy and frame is not None and frame.valid:
                 c = frame.coefficients
                 kappa_ahead = float(curvature_at(float(c[0]), float(c[1]), float(c[2]),
                                                  float(c[3]),
