@@ -127,14 +127,16 @@ def test_load_scheduled_nominal_follows_the_braking_load_transfer():
     assert cf > 1.02 * CF0 and cr < 0.98 * CR0 and est.updates == 0
 
 
-def _entry(est, ahead_ratio, n_ramp=200, vx=15.0, r_end=0.15):
+def _entry(est, far_ratio, mid_ratio=None, n_ramp=200, vx=15.0, r_end=0.15):
     """A 2 s curve-entry ramp (yaw rate growing linearly, a_y = V r; the steadiness gate
-    opens only after 2.5 s) with the lane's curvature ahead ``ahead_ratio`` times the
-    path curvature ``r / V``; returns the number of updates during the ramp."""
+    opens only after 2.5 s) with the lane's curvature at the camera's far / mid point
+    ``far_ratio`` / ``mid_ratio`` (default the same) times the path curvature ``r / V``;
+    returns the number of updates during the ramp."""
+    mid_ratio = far_ratio if mid_ratio is None else mid_ratio
     for k in range(n_ramp):
         r = r_end * (k + 1) / n_ramp
         est.update(0.01, r, vx * r, 0.2 * r, vx, 0.0, 0.0, True,
-                   kappa_ahead_1pm=ahead_ratio * r / vx)
+                   kappa_mid_1pm=mid_ratio * r / vx, kappa_far_1pm=far_ratio * r / vx)
     return est.updates
 
 
@@ -144,12 +146,19 @@ TRANSIENT = StiffnessSettings(vy_transient_rate_1ps=1.0, prior_correlation=0.9)
 def test_rear_slip_learned_in_a_curve_entry_not_in_a_lane_change():
     """Opt-in: regression 2 (the kinematic rear slip) also updates in a curve-entry transient
     when the lane ahead keeps curving the same way; not when it curves back (a lane change) or
-    straightens, not without a camera curvature, not by default."""
-    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), 1.5) > 50
-    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), -1.0) == 0  # curves back
-    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), 0.3) == 0  # straightens
-    assert _entry(StiffnessEstimator(VEH, CF0, CR0, TRANSIENT), math.nan) == 0  # no frame
-    assert _entry(StiffnessEstimator(VEH, CF0, CR0), 1.5) == 0  # the default: steady only
+    straightens, not on a view too tight for the camera's fit, not without a camera
+    curvature, not by default."""
+    def updates(*ratios, settings=TRANSIENT, **kw):
+        return _entry(StiffnessEstimator(VEH, CF0, CR0, settings), *ratios, **kw)
+
+    assert updates(1.2) > 50
+    assert updates(1.2, 1.0) > 50  # still growing ahead
+    assert updates(-1.0) == 0  # the lane curves the other way
+    assert updates(0.9, 1.3) == 0  # the curvature ahead turns back: a lane change
+    assert updates(0.3) == 0  # the curve ends
+    assert updates(10.0) == 0  # a view tighter than vy_max_curvature_1pm (biased fit)
+    assert updates(math.nan) == 0  # no frame
+    assert updates(1.2, settings=StiffnessSettings()) == 0  # the default: steady only
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.9])
@@ -159,7 +168,7 @@ def test_prior_correlation_carries_the_front_with_a_rear_only_update(rho):
     uncorrelated it leaves the front alone."""
     est = StiffnessEstimator(VEH, CF0, CR0, StiffnessSettings(vy_transient_rate_1ps=1.0,
                                                               prior_correlation=rho))
-    assert _entry(est, 1.5) > 50
+    assert _entry(est, 1.2) > 50
     gf, gr = est.state[SS_GF], est.state[SS_GR]
     assert abs(gr - 1.0) > 0.01
     if rho == 0.0:

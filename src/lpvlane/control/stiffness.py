@@ -40,16 +40,19 @@ kinematic and ``F_r`` the rigid-body balance; through a curve-entry clothoid it 
 3 % of the tyres' own ``F_r / C_r`` (the camera-derived one within 4 %) while regression 1 is
 useless there (its signal falls to 0.1 mrad and its ratio to the model swings from 0.9 to -4).
 With the option it also updates outside steady cornering while ``|r'| <= rate |r|`` and the
-lane's curvature at :data:`AHEAD_SHARE` of the camera's range (the loops pass it as
-``kappa_ahead_1pm``) has the path's sign and at least ``vy_ahead_ratio`` of its size -- a
-curve entry, not a lane change (whose curvature ahead turns back) or a curve's end. With the
+lane's curvature at :data:`AHEAD_SHARES` (0.5, 0.75) of the camera's range (the loops pass
+``kappa_mid_1pm``, ``kappa_far_1pm``) has the path's sign, the far one at least
+``vy_ahead_ratio`` of the path's (not a curve's end) and not more than
+:data:`AHEAD_FALL_TOL` below the mid one (not a lane turning back), and both within
+``vy_max_curvature_1pm`` (the camera's cubic fit biases ``e_psi`` on tighter views) -- a
+curve entry. With the
 prior correlation (0.9: a common 30 % tyre-condition std with about 10 % per axle) the rear
 update carries the front along, so the model's understeer is not distorted. Measured
 (session 14, docs/synthesis.md section 17; 1.0 1/s, 0.5, 0.9): tyres 20 % soft on R 80 m,
 lpv-reduced-robust 15.0 -> 7.1 mm, lti-robust 11.7 -> 9.9 mm; but issue #12's "estimated
-within 10 % of true scheduling" falls from 90.8 % to 86.2 % of the standard suite (long lane
-changes at 90-110 km/h, where the camera sees the turn back too late, and R 40 m arcs), so it
-is not the default.
+within 10 % of true scheduling" falls from 90.8 % to 89.2 % of the standard suite (58 of 65:
+the long lane changes L 150 / 200 m, where 30 m of view sees too little of the turn back,
+1.16-1.18x, and the Ford on R 80 m, 1.12x), below #12's 90 %, so it is not the default.
 
 Tried and rejected: identifying only the understeer combination (regression 1) with the
 front/rear ratio from the prior (a prior correlation of 0.9-0.97 between ``g_f`` and ``g_r``):
@@ -162,9 +165,13 @@ SS_SIZE = 27
  SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
  SP_RDREL, SP_TSTEADY, SP_LOAD, SP_HCG, SP_FZF0, SP_FZR0, SP_LTF, SP_LTR, SP_SCF,
  SP_SCR, SP_VSCALE, SP_VY_RDREL, SP_RHO, SP_AHEAD) = range(33)
-#: Where the loops read the lane's curvature ahead for the estimator (``kappa_ahead_1pm``): this
-#: share of the camera's detection range (inside the fitted view, clear of its noisier far end).
-AHEAD_SHARE = 0.75
+#: Where the loops read the lane's curvature ahead for the estimator (``kappa_mid_1pm``,
+#: ``kappa_far_1pm``): these shares of the camera's detection range (inside the fitted view,
+#: clear of its noisier far end).
+AHEAD_SHARES = (0.5, 0.75)
+#: The curvature ahead may fall by this share between the two points and still count as a
+#: curve that goes on (the cubic fit's noise); more is a lane turning back or a curve's end.
+AHEAD_FALL_TOL = 0.1
 #: The spec tyre's coefficient array (:meth:`TyreParams.as_array`) follows the fixed slots.
 SP_TYRE = 33
 
@@ -203,9 +210,10 @@ class StiffnessSettings:
         ``v_y``) also updates outside steady cornering while ``|r'| <= vy_transient_rate_1ps
         |r|`` (the same low-passed ``r'``) and the lane ahead keeps curving the same way
         (``vy_ahead_ratio``) [1/s], [0, 100], or None (only in steady cornering).
-    vy_ahead_ratio : for those transient updates the lane's curvature at
-        :data:`AHEAD_SHARE` of the camera's range must have the sign of the path curvature
-        ``r / V_x`` and at least this share of it [-], [0, 10] (0: the sign only).
+    vy_ahead_ratio : for those transient updates the lane's curvature at the far point of
+        :data:`AHEAD_SHARES` must have the sign of the path curvature ``r / V_x`` and at
+        least this share of it [-], [0, 10] (0: the sign only); see the module docstring for
+        the other conditions.
     prior_correlation : correlation of the front and rear normalised compliances in the
         prior and in the random walk [-], [0, 0.99]; with it a rear-only update carries the
         front along (the tyre condition acts on all four tyres alike).
@@ -448,8 +456,8 @@ def _kf_update(state: np.ndarray, h0: float, h1: float, resid: float, var: float
 def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
                              yaw_rate_radps: float, ay_mps2: float, ax_mps2: float,
                              steer_rad: float, speed_mps: float, de_y_mps: float,
-                             e_psi_rad: float, lane_valid: float, kappa_ahead_1pm: float,
-                             out: np.ndarray) -> None:
+                             e_psi_rad: float, lane_valid: float, kappa_mid_1pm: float,
+                             kappa_far_1pm: float, out: np.ndarray) -> None:
     """One control step of the stiffness estimator (layouts in the module docstring)."""
     m = params[SP_M]
     iz = params[SP_IZ]
@@ -531,11 +539,15 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
     # Regression 2 also in a curve-entry transient (opt-in, SP_VY_RDREL >= 0): slow enough,
     # and the lane ahead keeps curving the same way (not a lane change, not a curve's end).
     vy_gate = False
-    if not steady and params[SP_VY_RDREL] >= 0.0 and math.isfinite(kappa_ahead_1pm):
+    if (not steady and params[SP_VY_RDREL] >= 0.0 and math.isfinite(kappa_mid_1pm)
+            and math.isfinite(kappa_far_1pm)):
         kp = state[SS_R2] / vx
+        km, kf = abs(kappa_mid_1pm), abs(kappa_far_1pm)
         vy_gate = (abs(state[SS_RDS]) <= params[SP_VY_RDREL] * abs(state[SS_R2])
-                   and kappa_ahead_1pm * kp > 0.0
-                   and abs(kappa_ahead_1pm) >= params[SP_AHEAD] * abs(kp))
+                   and kappa_mid_1pm * kp > 0.0 and kappa_far_1pm * kp > 0.0
+                   and kf >= params[SP_AHEAD] * abs(kp)  # a curve ahead, not its end
+                   and kf >= (1.0 - AHEAD_FALL_TOL) * km  # not turning back
+                   and max(km, kf) <= params[SP_VY_KMAX])  # the camera's fit is unbiased
     if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
             and (steady or vy_gate)
             and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):
@@ -621,13 +633,14 @@ class StiffnessEstimator:
     def update(self, dt_s: float, yaw_rate_radps: float, ay_mps2: float, steer_rad: float,
                speed_mps: float, de_y_mps: float = 0.0, e_psi_rad: float = 0.0,
                lane_valid: bool = False, ax_mps2: float = 0.0,
-               kappa_ahead_1pm: float = math.nan) -> tuple[float, float]:
+               kappa_mid_1pm: float = math.nan,
+               kappa_far_1pm: float = math.nan) -> tuple[float, float]:
         """Advance one step; returns the estimate (2C_f, 2C_r) [N/rad] at the current loads."""
         stiffness_estimator_step(self.state, self.params, float(dt_s), float(yaw_rate_radps),
                                  float(ay_mps2), float(ax_mps2), float(steer_rad),
                                  float(speed_mps),
                                  float(de_y_mps), float(e_psi_rad), 1.0 if lane_valid else 0.0,
-                                 float(kappa_ahead_1pm), self._out)
+                                 float(kappa_mid_1pm), float(kappa_far_1pm), self._out)
         return float(self._out[0]), float(self._out[1])
 
     @property

@@ -26,7 +26,7 @@ from lpvlane.control.feedforward import (REF_SCHEDULED, REF_STEADY, curvature_at
                                          feedforward_command, scheduled_lead)
 from lpvlane.control.lateral import blend_gains, blend_weight, gain_dot
 from lpvlane.control.speed import interp_scalar, pd_force
-from lpvlane.control.stiffness import AHEAD_SHARE, SP_VY_RDREL, stiffness_estimator_step
+from lpvlane.control.stiffness import AHEAD_SHARES, SP_VY_RDREL, stiffness_estimator_step
 from lpvlane.control.yaw_observer import yaw_observer_correction, yaw_observer_propagate
 from lpvlane.lpv.membership import _box_kernel, _simplex_kernel
 from lpvlane.plant import kernel as PK
@@ -201,13 +201,17 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
         # --- scheduling and steering ---------------------------------------------------------
         # The lane's curvature near the far end of the camera's view, for the estimator's
         # opt-in transient update (NaN without a frame or without the option).
-        kappa_ahead = math.nan
+        kappa_mid = math.nan
+        kappa_far = math.nan
         if held[RK.F_VALID] != 0.0 and stf_params[SP_VY_RDREL] >= 0.0:
-            kappa_ahead = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
-                                       held[RK.F_C0 + 3], AHEAD_SHARE * prm[P_CAM_RANGE])
+            kappa_mid = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
+                                     held[RK.F_C0 + 3], AHEAD_SHARES[0] * prm[P_CAM_RANGE])
+            kappa_far = curvature_at(held[RK.F_C0], held[RK.F_C0 + 1], held[RK.F_C0 + 2],
+                                     held[RK.F_C0 + 3], AHEAD_SHARES[1] * prm[P_CAM_RANGE])
         stiffness_estimator_step(stf_state, stf_params, dt, r_meas, ay_m,
                                  aux[PK.A_AX], xp[PK.S_DELTA], vx, xhat[1], xhat[2],
-                                 1.0 if est_state[LS_INIT] > 0.5 else 0.0, kappa_ahead, c_est)
+                                 1.0 if est_state[LS_INIT] > 0.5 else 0.0, kappa_mid, kappa_far,
+                                 c_est)
         cf_true = aux[PK.A_CF]
         cr_true = aux[PK.A_CR]
         if ip[Q_ESTIMATED] != 0:

@@ -49,7 +49,7 @@ from lpvlane.control.lateral import ScheduledStateFeedback, controller_model
 from lpvlane.control.yaw_observer import (yaw_observer_correction, yaw_observer_params,
                                           yaw_observer_propagate, yaw_observer_state)
 from lpvlane.control.speed import SpeedPD, SpeedPDSettings, SpeedPlanSettings, SpeedProfile, plan_speed
-from lpvlane.control.stiffness import (AHEAD_SHARE, StiffnessEstimator, StiffnessSettings,
+from lpvlane.control.stiffness import (AHEAD_SHARES, StiffnessEstimator, StiffnessSettings,
                                       nominal_axle_stiffness)
 from lpvlane.errors import LpvlaneError, ParameterError, SimulationError
 from lpvlane.plant import PlantSettings, SimResult, VehiclePlant
@@ -346,15 +346,16 @@ def simulate(
             x_ctrl = x_true if st.use_true_state else x_hat
 
             # The lane's curvature near the far end of the view (the estimator's opt-in).
-            kappa_ahead = math.nan
+            kappa_mid = kappa_far = math.nan
             if transient_vy and frame is not None and frame.valid:
-                c = frame.coefficients
-                kappa_ahead = float(curvature_at(float(c[0]), float(c[1]), float(c[2]),
-                                                 float(c[3]),
-                                                 AHEAD_SHARE * st.camera.detection_range_m))
+                c = [float(v) for v in frame.coefficients[:4]]
+                kappa_mid, kappa_far = (
+                    float(curvature_at(c[0], c[1], c[2], c[3], a * st.camera.detection_range_m))
+                    for a in AHEAD_SHARES)
             cf_est, cr_est = stiff.update(dt, r_meas, ay_m, ro.steer_rad, vx,
                                           float(x_hat[1]), float(x_hat[2]),
-                                          est.state[LS_INIT] > 0.5, ro.ax_mps2, kappa_ahead)
+                                          est.state[LS_INIT] > 0.5, ro.ax_mps2, kappa_mid,
+                                          kappa_far)
             cf_true, cr_true = ro.cf_axle_nprad, ro.cr_axle_nprad
             if estimated:
                 cf, cr = cf_est, cr_est
