@@ -45,9 +45,9 @@ lane's curvature at :data:`AHEAD_SHARES` (0.5, 0.75) of the camera's range (the 
 ``vy_ahead_ratio`` of the path's (not a curve's end) and not more than
 :data:`AHEAD_FALL_TOL` below the mid one (not a lane turning back), and both within
 ``vy_max_curvature_1pm`` (the camera's cubic fit biases ``e_psi`` on tighter views) -- a
-curve entry. With the
-prior correlation (0.9: a common 30 % tyre-condition std with about 10 % per axle) the rear
-update carries the front along, so the model's understeer is not distorted. Measured
+curve entry. With the prior correlation (0.9: a common 30 % tyre-condition std with about
+10 % per axle) the rear update carries the front along, so the model's understeer is not
+distorted. Measured
 (session 14, docs/synthesis.md section 17; 1.0 1/s, 0.5, 0.9): tyres 20 % soft on R 80 m,
 lpv-reduced-robust 15.0 -> 7.1 mm, lti-robust 11.7 -> 9.9 mm; but issue #12's "estimated
 within 10 % of true scheduling" falls from 90.8 % to 89.2 % of the standard suite (58 of 65:

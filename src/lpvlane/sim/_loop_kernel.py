@@ -199,7 +199,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
             for i in range(4):
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
-        # The lane's curvature near the far end of the camera's view, for the estimator's
+        # The lane's curvature at two points of the camera's view, for the estimator's
         # opt-in transient update (NaN without a frame or without the option).
         kappa_mid = math.nan
         kappa_far = math.nan

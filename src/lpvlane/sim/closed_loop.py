@@ -345,12 +345,14 @@ def simulate(
             x_true = np.array([e_yl_true, de_y_true, pr.heading_error_rad, ro.yaw_rate_radps])
             x_ctrl = x_true if st.use_true_state else x_hat
 
-            # The lane's curvature near the far end of the view (the estimator's opt-in).
+            # The lane's curvature at two points of the camera's view, for the estimator's
+            # opt-in transient update (NaN without a frame or without the option).
             kappa_mid = kappa_far = math.nan
             if transient_vy and frame is not None and frame.valid:
-                c = [float(v) for v in frame.coefficients[:4]]
+                c = frame.coefficients
                 kappa_mid, kappa_far = (
-                    float(curvature_at(c[0], c[1], c[2], c[3], a * st.camera.detection_range_m))
+                    float(curvature_at(float(c[0]), float(c[1]), float(c[2]), float(c[3]),
+                                       a * st.camera.detection_range_m))
                     for a in AHEAD_SHARES)
             cf_est, cr_est = stiff.update(dt, r_meas, ay_m, ro.steer_rad, vx,
                                           float(x_hat[1]), float(x_hat[2]),
