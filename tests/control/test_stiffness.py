@@ -1,5 +1,6 @@
 """Online axle-stiffness estimator: convergence on a curve, gating, bounds, NaN fallback."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -144,10 +145,10 @@ TRANSIENT = StiffnessSettings(vy_transient_rate_1ps=1.0, prior_correlation=0.9)
 
 
 def test_rear_slip_learned_in_a_curve_entry_not_in_a_lane_change():
-    """Opt-in: regression 2 (the kinematic rear slip) also updates in a curve-entry transient
+    """Regression 2 (the kinematic rear slip) also updates in a curve-entry transient
     when the lane ahead keeps curving the same way; not when it curves back (a lane change) or
     straightens, not on a view too tight for the camera's fit, not without a camera
-    curvature, not by default."""
+    curvature, not with vy_transient_rate_1ps = None (steady cornering only)."""
     def updates(*ratios, settings=TRANSIENT, **kw):
         return _entry(StiffnessEstimator(VEH, CF0, CR0, settings), *ratios, **kw)
 
@@ -158,7 +159,15 @@ def test_rear_slip_learned_in_a_curve_entry_not_in_a_lane_change():
     assert updates(0.3) == 0  # the curve ends
     assert updates(10.0) == 0  # a view tighter than vy_max_curvature_1pm (biased fit)
     assert updates(math.nan) == 0  # no frame
-    assert updates(1.2, settings=StiffnessSettings()) == 0  # the default: steady only
+    assert updates(1.2, settings=StiffnessSettings()) > 50  # the default since session 15
+    steady_only = StiffnessSettings(vy_transient_rate_1ps=None)
+    assert updates(1.2, settings=steady_only) == 0  # the steady-only estimator
+    # Below vy_transient_ay_min_mps2 (1 m/s^2; the ramp ends at a_y = 0.9 m/s^2) the
+    # transient regression's slip error is too large a share of the rear slip: no update;
+    # with the floor at the steady gate's a_y_min it updates.
+    assert updates(1.2, r_end=0.06) == 0
+    low_floor = dataclasses.replace(TRANSIENT, vy_transient_ay_min_mps2=0.5)
+    assert updates(1.2, r_end=0.06, settings=low_floor) > 20
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.9])

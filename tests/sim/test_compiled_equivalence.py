@@ -84,24 +84,24 @@ def test_interchange_equal_to_the_python_loop():
 
 
 def test_transient_rear_slip_estimator_alike():
-    """The opt-in transient regression 2 (lane curvature ahead from the held camera frame)
-    and the correlated prior: same estimates and logs in both loops, on soft tyres."""
+    """The transient regression 2 (lane curvature ahead from the held camera frame) and the
+    correlated prior, the default since session 15: same estimates and logs in both loops,
+    on soft tyres."""
     from lpvlane.control.stiffness import StiffnessSettings
 
     soft = TYRE.scaled(stiffness_scale=0.8)
     road = Road([Straight(60.0), Clothoid(40.0, 0.0, 1 / 120), Arc(60.0, 120.0),
                  Straight(40.0)], name="entry")
-    st = ClosedLoopSettings(stiffness=StiffnessSettings(vy_transient_rate_1ps=1.0,
-                                                        prior_correlation=0.9))
+    st = ClosedLoopSettings()
     ctrl = collection_controller(VEH, TYRE, 50 / 3.6)
     a = _python(VEH, soft, road, ctrl, st)
     b = simulate_compiled(VEH, soft, road, ctrl, st)
     _compare(a, b)
     assert np.max(np.abs(a["cr_est_nprad"] - b["cr_est_nprad"])) < 1e-6
-    base = _python(VEH, soft, road, ctrl, ClosedLoopSettings())
-    # it learns in the entry clothoid, the steady-only default not yet: at the clothoid's
-    # end (s = 100 m) its rear estimate is nearer the soft tyres' stiffness (measured:
-    # 6 % against 24 % off)
+    steady_only = StiffnessSettings(vy_transient_rate_1ps=None, prior_correlation=0.0)
+    base = _python(VEH, soft, road, ctrl, ClosedLoopSettings(stiffness=steady_only))
+    # it learns in the entry clothoid, the steady-only estimator not yet: at the clothoid's
+    # end (s = 100 m) its rear estimate is nearer the soft tyres' stiffness
     i = int(np.argmax(a["s_m"] >= 100.0))
     j = int(np.argmax(base["s_m"] >= 100.0))
     err = lambda r, k: abs(r["cr_est_nprad"][k] / r["cr_axle_nprad"][k] - 1.0)

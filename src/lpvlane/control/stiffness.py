@@ -34,25 +34,29 @@ of ``v_y`` bias the regressions there by 5-15 %, which the filter, fed at 100 Hz
 errors, took for information (a lane change moved the estimate by 5-13 % and doubled the
 feed-forward's RMS e_y). The relative threshold lets the end of a curve-entry clothoid count.
 
-Opt-in: the rear slip in curve entries (``vy_transient_rate_1ps``, ``vy_ahead_ratio``,
-``prior_correlation``). Regression 2 needs no quasi-static slip model: ``alpha_r`` is
-kinematic and ``F_r`` the rigid-body balance; through a curve-entry clothoid it stays within
-3 % of the tyres' own ``F_r / C_r`` (the camera-derived one within 4 %) while regression 1 is
-useless there (its signal falls to 0.1 mrad and its ratio to the model swings from 0.9 to -4).
-With the option it also updates outside steady cornering while ``|r'| <= rate |r|`` and the
-lane's curvature at :data:`AHEAD_SHARES` (0.5, 0.75) of the camera's range (the loops pass
-``kappa_mid_1pm``, ``kappa_far_1pm``) has the path's sign, the far one at least
-``vy_ahead_ratio`` of the path's (not a curve's end) and not more than
-:data:`AHEAD_FALL_TOL` below the mid one (not a lane turning back), and both within
+The rear slip in curve entries (``vy_transient_rate_1ps``, ``vy_ahead_ratio``,
+``vy_transient_ay_min_mps2``, ``prior_correlation``; opt-in in session 14, the default since
+session 15). Regression 2 needs no quasi-static slip model: ``alpha_r`` is kinematic and
+``F_r`` the rigid-body balance; through a curve-entry clothoid it stays within 3 % of the
+tyres' own ``F_r / C_r`` (the camera-derived one within 4 %) while regression 1 is useless
+there (its signal falls to 0.1 mrad and its ratio to the model swings from 0.9 to -4). So it
+also updates outside steady cornering while ``|r'| <= rate |r|``, ``|a_y| >=
+vy_transient_ay_min_mps2`` and the lane's curvature at :data:`AHEAD_SHARES` (0.5, 0.75) of
+the camera's range (the loops pass ``kappa_mid_1pm``, ``kappa_far_1pm``) has the path's
+sign, the far one at least ``vy_ahead_ratio`` of the path's (not a curve's end) and not more
+than :data:`AHEAD_FALL_TOL` below the mid one (not a lane turning back), and both within
 ``vy_max_curvature_1pm`` (the camera's cubic fit biases ``e_psi`` on tighter views) -- a
-curve entry. With the prior correlation (0.9: a common 30 % tyre-condition std with about
-10 % per axle) the rear update carries the front along, so the model's understeer is not
-distorted. Measured
-(session 14, docs/synthesis.md section 17; 1.0 1/s, 0.5, 0.9): tyres 20 % soft on R 80 m,
-lpv-reduced-robust 15.0 -> 7.1 mm, lti-robust 11.7 -> 9.9 mm; but issue #12's "estimated
-within 10 % of true scheduling" falls from 90.8 % to 89.2 % of the standard suite (58 of 65:
-the long lane changes L 150 / 200 m, where 30 m of view sees too little of the turn back,
-1.16-1.18x, and the Ford on R 80 m, 1.12x), below #12's 90 %, so it is not the default.
+curve entry. The ``a_y`` floor (1 m/s^2): in a lane change the lane estimate's ``v_y`` lags
+the reversing motion and the camera-derived rear slip is 4-12 % off at 0.6-0.9 m/s^2 (0.25-0.8
+mrad; in curve entries 0.05-0.25 mrad), which moved the BMW's estimate by 3 % on the standard
+suite's long lane changes and cost 16-18 % of their RMS e_y. With the prior correlation
+(0.9: a common 30 % tyre-condition std with about 10 % per axle) the rear update carries the
+front along, so the model's understeer is not distorted. Measured (session 15,
+docs/synthesis.md section 18): issue #12's "estimated within 10 % of true scheduling" 90.8 %
+(steady-only) -> 92.3 %; #10's scenarios more than 10 % worse than the best baseline over
+six suites 19 -> 9; without the floor #12 fell to 89.2 %, with 1.5 m/s^2 to 90.8 % (the soft
+curve entries learn later). ``vy_transient_rate_1ps = None`` restores the steady-only
+estimator.
 
 Tried and rejected: identifying only the understeer combination (regression 1) with the
 front/rear ratio from the prior (a prior correlation of 0.9-0.97 between ``g_f`` and ``g_r``):
@@ -164,7 +168,7 @@ SS_SIZE = 27
 (SP_M, SP_IZ, SP_LF, SP_LR, SP_CF0, SP_CR0, SP_TAU, SP_AYMIN, SP_AYMAX, SP_VMIN, SP_SIGMA,
  SP_SIGMA_VY, SP_P0, SP_Q, SP_LOW, SP_HIGH, SP_USE_VY, SP_VY_KMAX, SP_SIGMA_PSI,
  SP_RDREL, SP_TSTEADY, SP_LOAD, SP_HCG, SP_FZF0, SP_FZR0, SP_LTF, SP_LTR, SP_SCF,
- SP_SCR, SP_VSCALE, SP_VY_RDREL, SP_RHO, SP_AHEAD) = range(33)
+ SP_SCR, SP_VSCALE, SP_VY_RDREL, SP_RHO, SP_AHEAD, SP_VY_AYMIN) = range(34)
 #: Where the loops read the lane's curvature ahead for the estimator (``kappa_mid_1pm``,
 #: ``kappa_far_1pm``): these shares of the camera's detection range (inside the fitted view,
 #: clear of its noisier far end).
@@ -173,7 +177,7 @@ AHEAD_SHARES = (0.5, 0.75)
 #: curve that goes on (the cubic fit's noise); more is a lane turning back or a curve's end.
 AHEAD_FALL_TOL = 0.1
 #: The spec tyre's coefficient array (:meth:`TyreParams.as_array`) follows the fixed slots.
-SP_TYRE = 33
+SP_TYRE = 34
 
 
 @dataclass(frozen=True)
@@ -206,14 +210,19 @@ class StiffnessSettings:
         (``r'`` low-passed over ``steady_s``) [1/s], [0, 100].
     steady_s : the cornering must have been steady this long, also the time constant of the
         ``r'`` low-pass [s], [0, 10].
-    vy_transient_rate_1ps : opt-in; regression 2 (the rear slip from the camera-derived
-        ``v_y``) also updates outside steady cornering while ``|r'| <= vy_transient_rate_1ps
+    vy_transient_rate_1ps : regression 2 (the rear slip from the camera-derived ``v_y``)
+        also updates outside steady cornering while ``|r'| <= vy_transient_rate_1ps
         |r|`` (the same low-passed ``r'``) and the lane ahead keeps curving the same way
         (``vy_ahead_ratio``) [1/s], [0, 100], or None (only in steady cornering).
     vy_ahead_ratio : for those transient updates the lane's curvature at the far point of
         :data:`AHEAD_SHARES` must have the sign of the path curvature ``r / V_x`` and at
         least this share of it [-], [0, 10] (0: the sign only); see the module docstring for
         the other conditions.
+    vy_transient_ay_min_mps2 : those transient updates also need ``|a_y|`` (filtered) at
+        least this [m/s^2], [0, 15]: in transients the camera-derived rear slip carries an
+        error of its own (the lane estimate's lag of ``v_y``: 0.05-0.25 mrad in curve
+        entries, 0.25-0.8 mrad in lane changes), whose share of the rear slip (about 8
+        mrad per m/s^2 on the BMW) falls with ``a_y``.
     prior_correlation : correlation of the front and rear normalised compliances in the
         prior and in the random walk [-], [0, 0.99]; with it a rear-only update carries the
         front along (the tyre condition acts on all four tyres alike).
@@ -240,9 +249,10 @@ class StiffnessSettings:
     vy_max_curvature_1pm: float = 0.014
     steady_rate_1ps: float = 0.5
     steady_s: float = 0.5
-    vy_transient_rate_1ps: float | None = None
+    vy_transient_rate_1ps: float | None = 1.0
     vy_ahead_ratio: float = 0.5
-    prior_correlation: float = 0.0
+    vy_transient_ay_min_mps2: float = 1.0
+    prior_correlation: float = 0.9
     load_scheduled_nominal: bool = True
     initial_std_rel: float = 0.3
     random_walk_rel: float = 0.05
@@ -276,6 +286,8 @@ class StiffnessSettings:
             check_range("vy_transient_rate_1ps", self.vy_transient_rate_1ps, 0.0, 100.0,
                         context=c)
         check_range("vy_ahead_ratio", self.vy_ahead_ratio, 0.0, 10.0, context=c)
+        check_range("vy_transient_ay_min_mps2", self.vy_transient_ay_min_mps2, 0.0, 15.0,
+                    context=c)
         check_range("prior_correlation", self.prior_correlation, 0.0, 0.99, context=c)
         if not isinstance(self.load_scheduled_nominal, bool):
             raise ParameterError("load_scheduled_nominal", self.load_scheduled_nominal,
@@ -379,6 +391,7 @@ def stiffness_estimator_params(vehicle: VehicleParams, cf_nominal_nprad: float,
     p[SP_TSTEADY] = st.steady_s
     p[SP_VY_RDREL] = -1.0 if st.vy_transient_rate_1ps is None else st.vy_transient_rate_1ps
     p[SP_AHEAD] = st.vy_ahead_ratio
+    p[SP_VY_AYMIN] = st.vy_transient_ay_min_mps2
     p[SP_RHO] = st.prior_correlation
     if load:
         ff, fr = vehicle.static_axle_loads_n
@@ -547,7 +560,8 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
                    and kappa_mid_1pm * kp > 0.0 and kappa_far_1pm * kp > 0.0
                    and kf >= params[SP_AHEAD] * abs(kp)  # a curve ahead, not its end
                    and kf >= (1.0 - AHEAD_FALL_TOL) * km  # not turning back
-                   and max(km, kf) <= params[SP_VY_KMAX])  # the camera's fit is unbiased
+                   and max(km, kf) <= params[SP_VY_KMAX]  # the camera's fit is unbiased
+                   and abs(0.5 * (state[SS_AY2] + state[SS_AY2P])) >= params[SP_VY_AYMIN])
     if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
             and (steady or vy_gate)
             and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):

@@ -223,8 +223,11 @@ def _base_row(sc: Scenario, ctrl: str, design: str, road, loop_overrides: dict,
     veh, tyre = build_vehicle(spec["vehicle"])
     dveh, _ = build_vehicle(design_vehicle_spec(spec))
     sp, se = spec["speed"], spec["sensing"]
+    # The EFFECTIVE loop settings (defaults included), so a changed default reruns the row
+    # instead of mixing old and new results in a resumed folder.
+    loop_eff, _ = build_loop(loop_overrides, spec, scenario_seed(sc.name))
     run_key = sha256_obj({"scenario": sc.name, "spec": spec, "controller": controller_hash,
-                          "loop": loop_overrides, "version": 3})[:16]
+                          "loop": loop_eff, "version": 4})[:16]
     kph = sp.get("kph") if sp["mode"] == "constant" else sp.get("cruise_kph", 80.0)
     return {
         "scenario": sc.name, "family": sc.family, "controller": ctrl, "design": design,
