@@ -200,7 +200,7 @@ def run_loop(prm, ip, ws, wi, geo, offsets, noise, poses, held, est_state, est_h
                 xc[i] = xhat[i]
         # --- scheduling and steering ---------------------------------------------------------
         # The lane's curvature at two points of the camera's view, for the estimator's
-        # opt-in transient update (NaN without a frame or without the option).
+        # transient update (NaN without a frame or with vy_transient_rate_1ps = None).
         kappa_mid = math.nan
         kappa_far = math.nan
         if held[RK.F_VALID] != 0.0 and stf_params[SP_VY_RDREL] >= 0.0:

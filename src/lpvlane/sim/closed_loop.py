@@ -346,7 +346,7 @@ def simulate(
             x_ctrl = x_true if st.use_true_state else x_hat
 
             # The lane's curvature at two points of the camera's view, for the estimator's
-            # opt-in transient update (NaN without a frame or without the option).
+            # transient update (NaN without a frame or with vy_transient_rate_1ps = None).
             kappa_mid = kappa_far = math.nan
             if transient_vy and frame is not None and frame.valid:
                 c = frame.coefficients
