@@ -53,9 +53,9 @@ suite's long lane changes and cost 16-18 % of their RMS e_y. With the prior corr
 (0.9: a common 30 % tyre-condition std with about 10 % per axle) the rear update carries the
 front along, so the model's understeer is not distorted. Measured (session 15,
 docs/synthesis.md section 18): issue #12's "estimated within 10 % of true scheduling" 90.8 %
-(steady-only) -> 92.3 %; #10's scenarios more than 10 % worse than the best baseline over
-six suites 19 -> 9; without the floor #12 fell to 89.2 %, with 1.5 m/s^2 to 90.8 % (the soft
-curve entries learn later). ``vy_transient_rate_1ps = None`` restores the steady-only
+(steady-only) -> 95.4 %; #10's scenarios more than 10 % worse than the best baseline over
+six suites 19 -> 8; without the floor #12 fell to 89.2 %, with 1.5 m/s^2 to 90.8 % (the soft
+curve entries learn later; both measured with the option in the suite's loop only). ``vy_transient_rate_1ps = None`` restores the steady-only
 estimator.
 
 Tried and rejected: identifying only the understeer combination (regression 1) with the
