@@ -1,11 +1,12 @@
 """Design cache keys of a suite plan: the EFFECTIVE synthesis settings decide whether two
 scenarios share a design (an explicit default is the same design, a changed setting or a
-changed default is a new one), so a cached design is never reused for other settings."""
+changed default is a new one), so a cached design is never reused for other settings. The
+same holds for a run's row key and the effective loop settings."""
 
 from __future__ import annotations
 
 from lpvlane.experiments.suite import load_suite
-from lpvlane.experiments.suite_run import plan
+from lpvlane.experiments.suite_run import _base_row, plan
 from lpvlane.synthesis import SynthesisSettings
 
 def _suite(name: str, controllers: str, scenarios: list[tuple[str, str]]) -> str:
@@ -57,3 +58,26 @@ def test_robust_kinds_are_designed_for_the_scenarios_camera_noise(tmp_path):
         assert keys[("noisy", c)] != keys[("clean", c)]
         assert p.designs[keys[("noisy", c)]][2]["camera_noise_m"] == 0.03
     assert len(p.designs) == 6
+
+
+def test_effective_loop_settings_decide_the_run_key(tmp_path):
+    """A suite row is rerun on a resumed folder when its run_key changes. The key hashes the
+    EFFECTIVE loop settings: an explicit default in the suite's [loop] gives the same key as
+    none (so a changed default changes the key of every row that relies on it), another
+    value a new one."""
+    from lpvlane.control.stiffness import StiffnessSettings
+    from lpvlane.road.presets import arc
+
+    f = tmp_path / "rk.toml"
+    f.write_text(_suite("rk", '["lti"]', [("plain", "")]))
+    sc = load_suite(f, check_drivable=False).scenarios[0]
+    road = arc(radius_m=300.0, angle_deg=30.0)
+
+    def key(loop: dict) -> str:
+        return _base_row(sc, "lti", "d", road, loop, "h")["run_key"]
+
+    rho = StiffnessSettings().prior_correlation
+    plain = key({})
+    assert key({"stiffness": {"prior_correlation": rho}}) == plain
+    assert key({"stiffness": {"prior_correlation": 0.5 * rho}}) != plain
+    assert key({"max_duration_s": 123.0}) != plain

@@ -55,8 +55,8 @@ front along, so the model's understeer is not distorted. Measured (session 15,
 docs/synthesis.md section 18): issue #12's "estimated within 10 % of true scheduling" 90.8 %
 (steady-only) -> 95.4 %; #10's scenarios more than 10 % worse than the best baseline over
 six suites 19 -> 8; without the floor #12 fell to 89.2 %, with 1.5 m/s^2 to 90.8 % (the soft
-curve entries learn later; both measured with the option in the suite's loop only). ``vy_transient_rate_1ps = None`` restores the steady-only
-estimator.
+curve entries learn later; both measured with the option in the suite's loop only).
+``vy_transient_rate_1ps = None`` restores the steady-only estimator.
 
 Tried and rejected: identifying only the understeer combination (regression 1) with the
 front/rear ratio from the prior (a prior correlation of 0.9-0.97 between ``g_f`` and ``g_r``):
@@ -561,7 +561,7 @@ def stiffness_estimator_step(state: np.ndarray, params: np.ndarray, dt_s: float,
                    and kf >= params[SP_AHEAD] * abs(kp)  # a curve ahead, not its end
                    and kf >= (1.0 - AHEAD_FALL_TOL) * km  # not turning back
                    and max(km, kf) <= params[SP_VY_KMAX]  # the camera's fit is unbiased
-                   and abs(0.5 * (state[SS_AY2] + state[SS_AY2P])) >= params[SP_VY_AYMIN])
+                   and abs(ayf) >= params[SP_VY_AYMIN])  # the slip error's share
     if (valid_in and state[SS_STEPS] > 2.0 and vx >= params[SP_VMIN]
             and (steady or vy_gate)
             and params[SP_AYMIN] <= abs(ayf) <= params[SP_AYMAX]):
