@@ -60,20 +60,10 @@ def loop_kernel_cached() -> bool:
 WARM_PARTS: tuple[str, ...] = ("side", "main")
 
 
-def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> list[str]:
-    """Compile (into numba's cache) kernels ``run_loop`` calls, with the argument types it
-    calls them with (``part``: see :data:`WARM_PARTS`; ~9-11 s CPU for ``"side"``, ~3-4 s for
-    ``"main"`` of the ~25 s a first ``run_loop`` compile takes; ``"main"`` waits up to
-    ``wait_s`` for the plant's ``rhs`` in the cache before the integrator).
-
-    For a first run: another process compiles ``run_loop`` at the same time (the first road of
-    the collection). Its own setup compiles the tyre and plant readout kernels first (~8 s),
-    so these are in the cache by the time its type inference reaches them. The types mirror
-    the calls in ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as
-    :func:`simulate_compiled` passes them, scalars float64, ints int64, ``road.kernel_data()``
-    for the road); if a call there changes, the kernel compiled here is simply not used (no
-    effect on results). Returns the names compiled, in order.
-    """
+def warm_signatures(road: Road, part: str = "side") -> list[tuple]:
+    """``(dispatcher, argument types)`` of the ``run_loop`` callees of ``part``, as
+    ``sim/_loop_kernel.py`` calls them (see :func:`warm_loop_callees`; a test checks
+    every arity against the kernel's own signature)."""
     import numba
     from numba import types
 
@@ -87,7 +77,7 @@ def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> l
     from lpvlane.road import _kernel as RK
     from lpvlane.validation import check_choice
 
-    check_choice("part", part, WARM_PARTS, context="warm_loop_callees")
+    check_choice("part", part, WARM_PARTS, context="warm_signatures")
     f8, i8, a1, a2 = types.float64, types.int64, types.float64[::1], types.float64[:, ::1]
     geo = numba.typeof(road.kernel_data())
     todo = {"side": ((RK.project_hint, (geo,) + (f8,) * 5),
@@ -95,18 +85,48 @@ def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> l
                       + (f8,) * 3 + (a1,)),
                      (lane_estimator_fuse, (a1, a2, a1) + (f8,) * 15 + (a1,)),
                      (feedforward_command, (a1, a1) + (f8,) * 5 + (i8, a1))),
-            "main": ((stiffness_estimator_step, (a1, a1) + (f8,) * 9 + (a1,)),
+            "main": ((stiffness_estimator_step, (a1, a1) + (f8,) * 11 + (a1,)),
                      (_simplex_kernel, (a2, types.float64[:, :, ::1], a2, a1, f8, a1)),
                      (_box_kernel, (a1, a1, types.int64[:, ::1], a1, f8, a1)),
                      (blend_weight, (f8,) * 4), (blend_gains, (a2, a2, f8, a2)),
                      (yaw_observer_correction, (a1, a1, a1, f8, f8)),
                      (yaw_observer_propagate, (a1, a1, a1, f8, f8)),
                      (PK.integrate, (a1, f8, f8, i8, f8, i8, a1, a1, a2, a1)))}[part]
+    return list(todo)
+
+
+def warm_loop_callees(road: Road, part: str = "side", wait_s: float = 60.0) -> list[str]:
+    """Compile (into numba's cache) kernels ``run_loop`` calls, with the argument types it
+    calls them with (``part``: see :data:`WARM_PARTS`; ~9-11 s CPU for ``"side"``, ~3-4 s for
+    ``"main"`` of the ~25 s a first ``run_loop`` compile takes; ``"main"`` waits up to
+    ``wait_s`` for the plant's ``rhs`` in the cache before the integrator).
+
+    For a first run: another process compiles ``run_loop`` at the same time (the first road of
+    the collection). Its own setup compiles the tyre and plant readout kernels first (~8 s),
+    so these are in the cache by the time its type inference reaches them. The types mirror
+    the calls in ``sim/_loop_kernel.py`` (arrays C-contiguous float64 as
+    :func:`simulate_compiled` passes them, scalars float64, ints int64, ``road.kernel_data()``
+    for the road); if a call there changes its types, the kernel compiled here is simply not
+    used (no effect on results), and a signature that no longer fits the kernel (another
+    number of arguments) is skipped with a warning -- it is a head start, never a reason for
+    the run to fail (`tests/sim/test_warm_signatures.py` keeps the arities right). Returns
+    the names compiled, in order.
+    """
+    import warnings
+
+    from lpvlane.plant import kernel as PK
+
     done = []
-    for fn, sig in todo:
+    for fn, sig in warm_signatures(road, part):
         if fn is PK.integrate:
             _wait_for_cache(PK.rhs, wait_s)
-        fn.compile(sig)
+        try:
+            fn.compile(sig)
+        except TypeError as exc:  # numba: "Signature mismatch: k argument types given ..."
+            warnings.warn(f"warm_loop_callees: {fn.py_func.__name__} not compiled ahead "
+                          f"({exc}); it compiles when run_loop first calls it",
+                          RuntimeWarning, stacklevel=2)
+            continue
         done.append(fn.py_func.__name__)
     return done
 
