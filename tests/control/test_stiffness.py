@@ -87,6 +87,9 @@ def test_bounds_clip_and_count():
     ({"bound_low_rel": 1.2}, "bound_low_rel"), ({"bound_high_rel": 0.8}, "bound_high_rel"),
     ({"ay_min_mps2": -1.0}, "ay_min_mps2"), ({"cf_nominal_nprad": -5.0}, "cf_nominal_nprad"),
     ({"use_lateral_velocity": 1}, "use_lateral_velocity"),
+    ({"vy_transient_ay_min_mps2": -0.5}, "vy_transient_ay_min_mps2"),
+    ({"vy_transient_rate_1ps": -1.0}, "vy_transient_rate_1ps"),
+    ({"prior_correlation": 1.0}, "prior_correlation"),
 ])
 def test_bad_settings_are_one_line_errors(kw, field):
     with pytest.raises(ParameterError) as exc:
