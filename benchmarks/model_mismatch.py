@@ -28,6 +28,7 @@ import sys
 
 import numpy as np
 
+from lpvlane.errors import LpvlaneError
 from lpvlane.experiments.collect import collection_controller
 from lpvlane.road.presets import arc
 from lpvlane.sim import ClosedLoopSettings, simulate
@@ -58,8 +59,8 @@ def single_track_response(res, veh) -> tuple[np.ndarray, np.ndarray]:
 def mismatch(vehicle: str, radius_m: float) -> dict:
     veh = load_vehicle(vehicle)
     tyre = load_tyre(veh.tyre)
-    trans = max(30.0, radius_m / 2.0)
-    road = arc(radius_m=radius_m, angle_deg=120.0, transition_m=trans, approach_m=100.0,
+    trans, approach = max(30.0, radius_m / 2.0), 100.0
+    road = arc(radius_m=radius_m, angle_deg=120.0, transition_m=trans, approach_m=approach,
                exit_m=100.0)
     res = simulate(veh, tyre, road, collection_controller(veh, tyre, 50 / 3.6),
                    ClosedLoopSettings(), name=f"mismatch/{vehicle}")
@@ -71,15 +72,16 @@ def mismatch(vehicle: str, radius_m: float) -> dict:
     k_arc = 1.0 / radius_m
     # entry clothoid (curvature growing, 25-100 % of the arc's: the ratio is ill-conditioned
     # near zero yaw rate) and the steady part of the arc (2 s after its start, to its end)
-    entry = (s >= 100.0) & (s <= 100.0 + trans) & (kappa >= 0.25 * k_arc)
-    arc_start = 100.0 + trans
+    entry = (s >= approach) & (s <= approach + trans) & (kappa >= 0.25 * k_arc)
+    arc_start = approach + trans
     arc_len = radius_m * math.radians(120.0) - trans
     steady = (s >= arc_start + 2.0 * float(np.median(v))) & (s <= arc_start + arc_len)
-    out = {"vehicle": vehicle, "radius_m": radius_m,
-           "speed_arc_mps": float(np.median(v[steady])) if steady.any() else math.nan}
     for name, m in (("entry", entry), ("arc", steady)):
         if not m.any():
             raise SystemExit(f"model_mismatch: no {name} samples on the R {radius_m} m arc")
+    out = {"vehicle": vehicle, "radius_m": radius_m,
+           "speed_arc_mps": float(np.median(v[steady]))}
+    for name, m in (("entry", entry), ("arc", steady)):
         rel = r_model[m] / r[m] - 1.0
         beta_p = np.arctan2(np.asarray(res["vy_mps"])[m], v[m])
         beta_m = np.arctan2(vy_model[m], v[m])
@@ -100,7 +102,11 @@ def main(argv: list[str] | None = None) -> int:
     if not 40.0 <= a.radius <= 1000.0:
         print(f"model_mismatch: --radius = {a.radius} is outside [40, 1000] m", file=sys.stderr)
         return 2
-    rows = [mismatch(v, a.radius) for v in a.vehicles]
+    try:
+        rows = [mismatch(v, a.radius) for v in a.vehicles]
+    except LpvlaneError as exc:
+        print(f"model_mismatch: {exc}", file=sys.stderr)
+        return 2
     print(f"single-track model vs full-vehicle plant on R {a.radius:g} m (plant's own axle "
           f"stiffness; relative yaw-rate error model / plant - 1)")
     print(f"{'vehicle':14s} {'V arc':>6s} {'entry max':>10s} {'entry mean':>11s} "

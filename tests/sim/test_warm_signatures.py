@@ -22,8 +22,7 @@ def test_every_warm_signature_has_the_kernels_arity(part):
 
 
 def test_the_estimator_step_is_compiled_ahead():
-    """The stiffness estimator (the kernel that had drifted) compiles with its warm types,
-    and a drifted signature is a warning, not a failed run."""
+    """The stiffness estimator (the kernel that had drifted) compiles with its warm types."""
     from lpvlane.control.stiffness import stiffness_estimator_step
 
     road = highway(0, 0, length_m=1000.0)
