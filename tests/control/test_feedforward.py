@@ -164,3 +164,31 @@ def test_design_reference_resolves_per_controller():
     own.feedforward = {"reference": "current", "reference_lead_s": -0.1}
     with pytest.raises(ParameterError, match="feedforward.reference_lead_s"):
         resolve_reference(st, own)
+
+
+def test_design_preview_resolves_per_controller_only_when_asked():
+    """``preview_source = "design"`` (the default) takes the controller's own
+    ``feedforward.preview_s`` (the loop's ``preview_s`` without one); ``"loop"`` ignores it;
+    a bad stored
+    preview is a one-line error naming the key; a bad source is refused at construction."""
+    from lpvlane.control.feedforward import resolve_reference
+    from lpvlane.control.lateral import fixed_gain_controller
+    from lpvlane.sim import ClosedLoopSettings
+
+    k = np.array([-0.04, -0.005, -0.14, -0.006])
+    own = fixed_gain_controller(k, 0.5)
+    own.feedforward = {"reference": "steady", "reference_lead_s": 0.0, "preview_s": 0.1}
+    plain = fixed_gain_controller(k, 0.5)
+    assert ClosedLoopSettings().feedforward_tuning.preview_source == "design"
+    loop = ClosedLoopSettings(feedforward_tuning=FeedforwardSettings(preview_source="loop"))
+    assert resolve_reference(loop, own).feedforward_tuning.preview_s == 0.15
+    design = ClosedLoopSettings(feedforward_tuning=FeedforwardSettings(
+        preview_s=0.2, preview_source="design"))
+    assert resolve_reference(design, own).feedforward_tuning.preview_s == 0.1
+    assert resolve_reference(design, plain).feedforward_tuning.preview_s == 0.2
+    for bad in (3.0, -0.1, "0.1", True):
+        own.feedforward = {"reference": "steady", "preview_s": bad}
+        with pytest.raises(ParameterError, match="feedforward.preview_s"):
+            resolve_reference(design, own)
+    with pytest.raises(ParameterError, match="preview_source"):
+        FeedforwardSettings(preview_source="controller")

@@ -158,6 +158,7 @@ def test_design_uses_the_data_vehicle(work):
     """Data collected with another vehicle: the design is for that vehicle, not bmw_320i."""
     import warnings
 
+    from lpvlane.atomic import sha256_obj
     from lpvlane.experiments.design import run_design
 
     def heavier(d):
@@ -165,7 +166,8 @@ def test_design_uses_the_data_vehicle(work):
         plant["params"]["vehicle"]["mass_kg"] *= 1.5
         plant["params"]["vehicle"]["sprung_mass_kg"] *= 1.5
         plant["vehicle_name"] = "heavy"
-        plant["sha256"] = "f" * 64
+        # a consistent record of another plant (the design drives it to choose its preview)
+        plant["sha256"] = sha256_obj(plant["params"])
         return d
 
     edit_json(work / "reduction.json", heavier)

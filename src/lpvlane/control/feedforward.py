@@ -131,6 +131,9 @@ REF_STEADY, REF_CURRENT, REF_INVERSE, REF_SCHEDULED = 0, 1, 2, 3
 #: Allowed values of ``FeedforwardSettings.reference``: a kernel mode, or ``"design"`` (the
 #: controller's own, :func:`resolve_reference`).
 REFERENCE_CHOICES: tuple[str, ...] = ("design",) + REFERENCE_MODES
+#: Allowed values of ``FeedforwardSettings.preview_source``: the loop's ``preview_s`` for every
+#: controller, or each controller's own (controller.json ``feedforward.preview_s``).
+PREVIEW_SOURCES: tuple[str, ...] = ("loop", "design")
 
 
 @dataclass(frozen=True)
@@ -168,6 +171,13 @@ class FeedforwardSettings:
         rate) is read this much time [s], [0, 1], ahead of the car (delays the model does not
         contain); ``"scheduled"``: the largest extra lead of the state reference over the
         steering preview (:func:`scheduled_lead`). Default 0 (``"design"``: the controller's).
+    preview_source : where the preview comes from: ``"design"`` (default: the controller's own
+        ``feedforward.preview_s`` of its controller.json, chosen at design time on its design
+        vehicle, see :mod:`lpvlane.experiments.preview`; ``preview_s`` for a controller without
+        one) or ``"loop"`` (``preview_s`` for every controller, sessions 8-15). The
+        preview compensates the lag of the CLOSED loop, so its best value differs between
+        controllers (docs/synthesis.md section 19: on the standard suite lti-robust's is 0.1 s,
+        lpv-reduced-robust's 0.15 s, lti's 0.2 s).
     """
 
     preview_s: float = 0.15
@@ -176,6 +186,7 @@ class FeedforwardSettings:
     curvature_filter_per_noise: float = 10.0
     reference: str = "design"
     reference_lead_s: float = 0.0
+    preview_source: str = "design"
 
     def __post_init__(self) -> None:
         check_range("preview_s", self.preview_s, 0.0, 2.0, context="FeedforwardSettings")
@@ -189,6 +200,8 @@ class FeedforwardSettings:
                      context="FeedforwardSettings")
         check_range("reference_lead_s", self.reference_lead_s, 0.0, 1.0,
                     context="FeedforwardSettings")
+        check_choice("preview_source", self.preview_source, PREVIEW_SOURCES,
+                     context="FeedforwardSettings")
 
     def reference_lead(self) -> float:
         """Time ahead of the car [s] where the modes other than ``"steady"`` read the
@@ -210,20 +223,28 @@ class FeedforwardSettings:
 
 
 def resolve_reference(settings, lateral):
-    """The loop settings with ``feedforward_tuning.reference = "design"`` replaced by the
-    controller's own reference (``lateral.feedforward``, from its controller.json; ``"steady"``
-    with lead 0 when it has none). Other references, or a loop without feed-forward, are
-    returned unchanged (the same object). Both loops call this first, so the compiled and the
-    Python loop run the same concrete mode."""
-    from lpvlane.synthesis.ffloop import design_reference
+    """The loop settings with the controller's own choices filled in: ``feedforward_tuning.
+    reference = "design"`` replaced by the controller's reference (``lateral.feedforward``,
+    from its controller.json; ``"steady"`` with lead 0 when it has none), and with
+    ``preview_source = "design"`` ``preview_s`` by the controller's ``feedforward.preview_s``
+    (kept when it has none). Settings with nothing to resolve are returned unchanged (the same
+    object). Both loops call this first, so the compiled and the Python loop run the same
+    concrete mode and preview."""
+    from lpvlane.synthesis.ffloop import design_preview, design_reference
 
     ft = settings.feedforward_tuning
-    if ft.reference != "design":
-        return settings
     entry = getattr(lateral, "feedforward", None)
-    ref, lead = ("steady", 0.0) if entry is None else design_reference(entry, "controller")
-    return dataclasses.replace(settings, feedforward_tuning=dataclasses.replace(
-        ft, reference=ref, reference_lead_s=lead))
+    changes: dict = {}
+    if ft.reference == "design":
+        ref, lead = ("steady", 0.0) if entry is None else design_reference(entry, "controller")
+        changes.update(reference=ref, reference_lead_s=lead)
+    if ft.preview_source == "design" and entry is not None:
+        own = design_preview(entry, "controller")
+        if own is not None:
+            changes["preview_s"] = own
+    if not changes:
+        return settings
+    return dataclasses.replace(settings, feedforward_tuning=dataclasses.replace(ft, **changes))
 
 
 def preview_distance_m(settings: FeedforwardSettings, speed_mps: float, latency_s: float,

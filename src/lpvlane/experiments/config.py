@@ -292,13 +292,16 @@ PAPER_LOOP_CHANGES: dict[str, Any] = {"scheduling": "true", "feedforward": False
 
 
 def paper_settings() -> ExperimentSettings:
-    """The built-in defaults of the paper's experiment (see :data:`PAPER_LOOP_CHANGES`)."""
+    """The built-in defaults of the paper's experiment (see :data:`PAPER_LOOP_CHANGES`); its
+    loop has no feed-forward, so the designs choose no preview of their own
+    (``SynthesisSettings.design_preview = False``: nothing to choose, 3-5 s saved per design)."""
     base = ExperimentSettings()
     loop = dataclasses.replace(
         base.loop, estimator=dataclasses.replace(base.loop.estimator,
                                                  use_lateral_acceleration=False),
         **PAPER_LOOP_CHANGES)
-    return dataclasses.replace(base, loop=loop)
+    return dataclasses.replace(base, loop=loop,
+                               synthesis=base.synthesis.replace(design_preview=False))
 
 
 def load_settings(path: str | Path | None = None,

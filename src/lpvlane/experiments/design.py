@@ -133,8 +133,16 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     from lpvlane.control.speed import SpeedPlanSettings
     from lpvlane.synthesis.certified import design_certified, roll_limited_ay
 
-    d = design_certified(design, red, lpv, settings or SynthesisSettings(), theta, kappa_max,
+    st = settings or SynthesisSettings()
+    d = design_certified(design, red, lpv, st, theta, kappa_max,
                          roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad))
+    if st.design_preview:
+        # The design's own curvature preview, driven on its design vehicle (experiments.preview)
+        from lpvlane.experiments.preview import with_design_preview
+
+        d.extra["feedforward"] = with_design_preview(
+            design_record(d, veh, red, plant, theta), st.design_preview_candidates_s,
+            st.compensated_latency_s, st.camera_noise_m)
     if out is not None:
         write_controller_json(design_record(d, veh, red, plant, theta), out)
     return d

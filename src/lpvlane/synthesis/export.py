@@ -542,12 +542,12 @@ register_recheck("l2 gain", "l2_gain", _l2_check)
 
 
 def _feedforward_check(ctx: VerifyContext, rep: CertificateReport) -> list[str]:
-    """The design's feed-forward reference entry: known mode, lead in range
-    (:func:`lpvlane.synthesis.ffloop.design_reference`)."""
-    from lpvlane.synthesis.ffloop import design_reference
+    """The design's feed-forward entry: known mode, lead and own preview in range
+    (:func:`lpvlane.synthesis.ffloop.design_preview`)."""
+    from lpvlane.synthesis.ffloop import design_preview
 
     try:
-        design_reference(ctx.data["feedforward"], "controller.json")
+        design_preview(ctx.data["feedforward"], "controller.json")
     except LpvlaneError as exc:
         return [str(exc)]
     return []

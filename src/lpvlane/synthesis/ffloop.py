@@ -279,6 +279,26 @@ def compensated_low_steps(A, B, E, K, *, assumed_steps: int, dt_s: float = 0.01,
 DESIGN_REFERENCE_MODES: tuple[str, ...] = ("steady", "current", "scheduled")
 
 
+#: Keys of a controller.json ``feedforward`` entry (``preview`` is the record of how
+#: ``preview_s`` was chosen, :mod:`lpvlane.experiments.preview`).
+FEEDFORWARD_KEYS = ("reference", "reference_lead_s", "preview_s", "preview", "basis")
+#: Range of a design's own curvature preview [s] (``FeedforwardSettings.preview_s``'s).
+PREVIEW_RANGE_S = (0.0, 2.0)
+
+
+def design_preview(entry: object, context: str = "controller.json") -> float | None:
+    """The design's own curvature preview [s] of a controller.json ``feedforward`` entry, or
+    None when it has none; a bad value is a one-line :class:`ParameterError`."""
+    design_reference(entry, context)
+    val = entry.get("preview_s")  # type: ignore[union-attr]
+    if val is None:
+        return None
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise ParameterError("feedforward.preview_s", val, "a number in [0, 2] s", context)
+    check_range("feedforward.preview_s", float(val), *PREVIEW_RANGE_S, context=context)
+    return float(val)
+
+
 def design_reference(entry: object, context: str = "controller.json") -> tuple[str, float]:
     """(reference, reference_lead_s) of a controller.json ``feedforward`` entry
     ``{"reference": "steady" | "current" | "scheduled", "reference_lead_s": [0, 1] s}``
@@ -286,10 +306,10 @@ def design_reference(entry: object, context: str = "controller.json") -> tuple[s
     one-line :class:`ParameterError` naming the key."""
     if not isinstance(entry, dict):
         raise ParameterError("feedforward", entry, "a table {reference, reference_lead_s}", context)
-    extra = sorted(set(entry) - {"reference", "reference_lead_s", "basis"})
+    extra = sorted(set(entry) - set(FEEDFORWARD_KEYS))
     if extra:
         raise ParameterError(f"feedforward.{extra[0]}", entry[extra[0]],
-                             "keys reference, reference_lead_s, basis", context)
+                             "keys " + ", ".join(FEEDFORWARD_KEYS), context)
     ref = entry.get("reference")
     check_choice("feedforward.reference", ref, DESIGN_REFERENCE_MODES, context=context)
     lead = entry.get("reference_lead_s", 0.0)

@@ -215,6 +215,19 @@ class SynthesisSettings:
         Its dead band relative to the yaw rate [0, 1] and filter time constant [s], [0.01, 5].
     robust_yaw_observer_authority : float
         Its largest correction as a share of the model's yaw rate, [0, 1]. Default 0.1.
+    design_preview : bool
+        Choose each design's own curvature preview at design time (default True): the design
+        is driven on its design vehicle's full plant through the fixed manoeuvres of
+        :mod:`lpvlane.experiments.preview` at every ``design_preview_candidates_s`` and the
+        preview with the smallest geometric-mean RMS e_y is stored in controller.json
+        ``feedforward.preview_s`` (with the measurements in ``feedforward.preview``); loops
+        use it with ``[loop.feedforward_tuning] preview_source = "design"`` (their default).
+        Every kind, the baselines included (the preview compensates each closed loop's own
+        lag, docs/synthesis.md section 19); about 3-5 s of simulation per design, apart from
+        the LMI synthesis time. ``lpvlane reproduce`` turns it off: the paper's loop has no
+        feed-forward.
+    design_preview_candidates_s : tuple of float
+        The previews tried [s], 1-20 distinct values in [0, 2].
     """
 
     alpha: float = 0.5
@@ -261,6 +274,9 @@ class SynthesisSettings:
     robust_yaw_observer_dead_band: float = 0.02
     robust_yaw_observer_tau_s: float = 0.3
     robust_yaw_observer_authority: float = YAW_OBSERVER_AUTHORITY_DEFAULT
+    design_preview: bool = True
+    design_preview_candidates_s: tuple[float, ...] = (0.05, 0.075, 0.1, 0.125, 0.15, 0.175,
+                                                      0.2, 0.25)
     notes: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -350,6 +366,18 @@ class SynthesisSettings:
                     context=ctx)
         check_range("robust_yaw_observer_authority", self.robust_yaw_observer_authority, 0.0,
                     1.0, context=ctx)
+        if not isinstance(self.design_preview, bool):
+            raise ParameterError("design_preview", self.design_preview, "true or false", ctx)
+        cand = self.design_preview_candidates_s
+        if (not isinstance(cand, (tuple, list)) or not 1 <= len(cand) <= 20
+                or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in cand)
+                or len(set(float(c) for c in cand)) != len(cand)):
+            raise ParameterError("design_preview_candidates_s", cand,
+                                 "1-20 distinct numbers in [0, 2] s", ctx)
+        for c in cand:
+            check_range("design_preview_candidates_s", float(c), 0.0, 2.0, context=ctx)
+        object.__setattr__(self, "design_preview_candidates_s",
+                           tuple(sorted(float(c) for c in cand)))
 
     def noise_aware(self) -> bool:
         """True if the robust designs are for a noisy camera (``camera_noise_m >=
