@@ -228,3 +228,36 @@ def test_reproduce_with_infeasible_synthesis_exits_non_zero(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == [".lpvlane.lock"]  # staging removed
     with pytest.raises(ConfigError):
         require_complete(out)
+
+
+def test_a_design_that_its_own_verification_refuses_is_never_written(work):
+    """run_design re-verifies the record before writing it: gentle-road gains that fail are
+    dropped with a warning (the curve gains keep the certificate), any other failure is a
+    CertificateError naming the check."""
+    import dataclasses
+    import warnings
+
+    import numpy as np
+
+    from lpvlane.errors import CertificateError
+    from lpvlane.experiments.design import (design_record, design_vehicle, run_design,
+                                            verified_record)
+    from lpvlane.lpv.io import DESIGN_REQUIRED, read_reduction_dict
+    from lpvlane.synthesis import SynthesisSettings
+    from lpvlane.synthesis.export import verify_controller_json
+
+    red = read_reduction_dict(work / "reduction.json", DESIGN_REQUIRED)
+    veh, plant = design_vehicle(red)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d = run_design(work / "reduction.json", "lpv-reduced-robust",
+                       settings=SynthesisSettings(design_preview=False))
+    d.extra["gain_blend"] = {"gains_gentle": (3.0 * np.asarray(d.gains)).tolist(),
+                             "ay_mps2": [1.0, 1.8], "applied": True}
+    assert not verify_controller_json(design_record(d, veh, red, plant)).certified
+    with pytest.warns(RuntimeWarning, match="gentle-road gains fail re-verification"):
+        rec = verified_record(d, lambda: design_record(d, veh, red, plant), "lpv-reduced-robust")
+    assert "gain_blend" not in rec and verify_controller_json(rec).certified
+    bad = dataclasses.replace(d, gains=50.0 * np.asarray(d.gains))
+    with pytest.raises(CertificateError, match="would fail re-verification"):
+        verified_record(bad, lambda: design_record(bad, veh, red, plant), "lpv-reduced-robust")

@@ -136,16 +136,50 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     st = settings or SynthesisSettings()
     d = design_certified(design, red, lpv, st, theta, kappa_max,
                          roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad))
+    record = verified_record(d, lambda: design_record(d, veh, red, plant, theta), design)
     if st.design_preview:
         # The design's own curvature preview, driven on its design vehicle (experiments.preview)
         from lpvlane.experiments.preview import with_design_preview
 
         d.extra["feedforward"] = with_design_preview(
-            design_record(d, veh, red, plant, theta), st.design_preview_candidates_s,
-            st.compensated_latency_s, st.camera_noise_m)
+            record, st.design_preview_candidates_s, st.compensated_latency_s, st.camera_noise_m)
+        record = design_record(d, veh, red, plant, theta)
     if out is not None:
-        write_controller_json(design_record(d, veh, red, plant, theta), out)
+        write_controller_json(record, out)
     return d
+
+
+def verified_record(d: Design, make_record: Any, design: str) -> dict:
+    """controller.json content of ``d`` that passes ``lpvlane verify`` (every registered numpy
+    re-check, from the file alone): a design is never written that its own verification
+    refuses. If only the optional gentle-road gains (``gain_blend``) fail, the design is kept
+    without them (RuntimeWarning; the curve gains carry the certificate alone, as when the
+    shaping is off); any other failure is a :class:`CertificateError` with the reasons.
+
+    Found in session 16: with ``robust_cost_state_weights = [0.025, 0.001, 0.25, 0.25]`` the
+    Ford's lpv-reduced-robust design wrote gentle gains whose Phi condition fails with the
+    stored P (max eig 8e-3 at pair (0, 0)) although the shaping's own product-set re-check
+    had passed; the cause is open (docs/synthesis.md section 19).
+    """
+    import warnings
+
+    from lpvlane.errors import CertificateError
+    from lpvlane.synthesis.export import verify_controller_json
+
+    record = make_record()
+    rep = verify_controller_json(record)
+    if not rep.certified and d.extra.get("gain_blend") is not None \
+            and all(str(r).startswith("gain_blend") for r in rep.reasons):
+        warnings.warn(f"{design}: the gentle-road gains fail re-verification "
+                      f"({rep.reasons[0]}); the design is stored without them", RuntimeWarning,
+                      stacklevel=2)
+        d.extra["gain_blend"] = None
+        record = make_record()
+        rep = verify_controller_json(record)
+    if not rep.certified:
+        raise CertificateError(f"{design}: the controller would fail re-verification: "
+                               f"{'; '.join(map(str, rep.reasons))}")
+    return record
 
 
 def design_record(d: Design, veh: VehicleParams, red: dict, plant: dict,
