@@ -261,3 +261,34 @@ def test_a_design_that_its_own_verification_refuses_is_never_written(work):
     bad = dataclasses.replace(d, gains=50.0 * np.asarray(d.gains))
     with pytest.raises(CertificateError, match="would fail re-verification"):
         verified_record(bad, lambda: design_record(bad, veh, red, plant), "lpv-reduced-robust")
+
+
+def test_a_new_residual_p_keeps_the_gentle_gains_only_if_it_certifies_them(work):
+    """The cause found in session 16: the residual certificate may replace the design's P by
+    a fixed-gain analysis of the curve gains alone; the gentle gains, which share P, are kept
+    only if that P certifies them too."""
+    import warnings
+
+    import numpy as np
+
+    from lpvlane.experiments.design import design_vehicle, run_design
+    from lpvlane.lpv.io import DESIGN_REQUIRED, read_reduction_dict
+    from lpvlane.synthesis import SynthesisSettings
+    from lpvlane.synthesis.residual import _drop_gentle_gains_unless_certified
+    from lpvlane.vehicle import lane_keeping_lpv
+
+    red = read_reduction_dict(work / "reduction.json", DESIGN_REQUIRED)
+    lpv = lane_keeping_lpv(design_vehicle(red)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d = run_design(work / "reduction.json", "lpv-reduced-robust",
+                       settings=SynthesisSettings(design_preview=False))
+    sps = d.extra.get("stiffness_set")
+    d.extra["gain_blend"] = {"gains_gentle": np.asarray(d.gains).tolist(), "ay_mps2": [1, 2]}
+    _drop_gentle_gains_unless_certified(d, lpv, d.P, d.tau, sps)
+    assert d.extra["gain_blend"] is not None  # the curve gains themselves: certified by P
+    d.extra["gain_blend"] = {"gains_gentle": (3.0 * np.asarray(d.gains)).tolist(),
+                             "ay_mps2": [1, 2]}
+    _drop_gentle_gains_unless_certified(d, lpv, d.P, d.tau, sps)
+    assert d.extra["gain_blend"] is None
+    assert "does not certify the gentle gains" in d.extra["gain_blend_status"]["status"]

@@ -158,8 +158,9 @@ def verified_record(d: Design, make_record: Any, design: str) -> dict:
 
     Found in session 16: with ``robust_cost_state_weights = [0.025, 0.001, 0.25, 0.25]`` the
     Ford's lpv-reduced-robust design wrote gentle gains whose Phi condition fails with the
-    stored P (max eig 8e-3 at pair (0, 0)) although the shaping's own product-set re-check
-    had passed; the cause is open (docs/synthesis.md section 19).
+    stored P (max eig 8e-3 at pair (0, 0)): the residual certificate had replaced P by an
+    analysis of the curve gains alone (fixed since, :mod:`lpvlane.synthesis.residual`); this
+    check keeps any such inconsistency out of the files (docs/synthesis.md section 19).
     """
     import warnings
 

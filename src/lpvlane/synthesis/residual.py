@@ -673,6 +673,34 @@ def attach_certificates(design, reduction: dict | None, lpv, theta: np.ndarray |
     return design.extra
 
 
+def _drop_gentle_gains_unless_certified(design, lpv, P, tau, sps) -> None:
+    """The gentle-road gains (``design.extra["gain_blend"]``) share the design's P; a new P
+    found for the curve gains alone must certify them too (eta vertices, stiffness set, gain
+    bound), else they are dropped with the reason in ``gain_blend_status`` (session 16: the
+    Ford with a larger yaw-rate weight wrote gentle gains its own verification refused)."""
+    from lpvlane.synthesis.certificate import certify, check_constraints
+
+    gb = design.extra.get("gain_blend")
+    if gb is None:
+        return
+    s = design.settings
+    gg = np.asarray(gb["gains_gentle"], float).reshape(np.shape(design.gains))
+    Av, Bv, _ = lpv.evaluate(np.asarray(design.vertices_theta, float))
+    ok = certify(Av, Bv, gg, P, tau, design.alpha, design.gamma, state_scale=s.state_scale,
+                 margin=s.certificate_margin, min_eig_p=s.min_eig_p).certified
+    ok = ok and not check_constraints(P, gg, s.state_scale, s.gain_bound_rad)[1]
+    if ok and sps is not None:
+        ok = certify_product(sps, *lpv.evaluate(sps.vertices_theta)[:2], gg, P, tau,
+                             design.alpha, design.gamma, state_scale=s.state_scale,
+                             margin=s.certificate_margin, min_eig_p=s.min_eig_p).certified
+    if not ok:
+        design.extra["gain_blend"] = None
+        status = dict(design.extra.get("gain_blend_status") or {})
+        status.update(applied=False, status="the residual certificate's P (fixed-gain analysis "
+                      "of the curve gains) does not certify the gentle gains; not blended")
+        design.extra["gain_blend_status"] = status
+
+
 def _reanalyse_on_product(design, reduction: dict, lpv, theta: np.ndarray,
                           margins: tuple[float, ...]) -> None:
     """The design's own P (from its synthesis over the eta vertices only) failed on every
@@ -720,6 +748,7 @@ def _reanalyse_on_product(design, reduction: dict, lpv, theta: np.ndarray,
             continue
         if srep is not None:
             design.extra["stiffness_report"] = srep
+        _drop_gentle_gains_unless_certified(design, lpv, P, tau, sps)
         old = design.certificate
         own.gamma_required, own.gamma_holds = old.gamma_required, old.gamma_holds
         design.P, design.tau, design.certificate = P, tau, own
