@@ -169,6 +169,7 @@ def verified_record(d: Design, make_record: Any, design: str) -> dict:
 
     record = make_record()
     rep = verify_controller_json(record)
+    # every reason of the gain-blend re-check starts with "gain_blend" (export._gain_blend_check)
     if not rep.certified and d.extra.get("gain_blend") is not None \
             and all(str(r).startswith("gain_blend") for r in rep.reasons):
         warnings.warn(f"{design}: the gentle-road gains fail re-verification "

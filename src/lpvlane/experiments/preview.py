@@ -22,8 +22,9 @@ The manoeuvres span the collected speed range and the curve kinds -- a tight and
 an S-bend, a lane change -- and are NOT the scenarios of any suite of the package (other
 radii, lengths and speeds), so a suite still measures roads the choice has not seen.
 
-Cost: ``len(candidates) x len(MANOEUVRES)`` compiled runs (8 x 5, about 4-8 s per design on
-one core); the LMI synthesis time is unaffected and reported separately.
+Cost: ``len(candidates) x len(MANOEUVRES)`` compiled runs (8 x 5: 2.2-5.3 s per design on
+one core, measured on the standard suite's designs, ``feedforward.preview.wall_s``); the LMI
+synthesis time is unaffected and reported separately.
 """
 
 from __future__ import annotations
