@@ -29,3 +29,6 @@ def test_cli_design_lti_writes_verifiable_controller(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["design"] == "lti" and len(data["gains"]) == 1
     assert verify_controller_json(out).certified
+    # the design's own preview (default on) is printed as stored
+    own = data["feedforward"]["preview_s"]
+    assert f"own preview [s] (design vehicle)  {own:.4g}" in text

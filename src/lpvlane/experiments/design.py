@@ -214,6 +214,11 @@ def format_table(d: Design) -> str:
         rows += [("invariant |e_yL| <= [m]", d.invariant.e_yL_max_m),
                  ("invariant |e_y| <= [m]", d.invariant.e_y_max_m),
                  ("invariant |delta| <= [deg]", math.degrees(d.invariant.steer_max_rad))]
+    pv = (d.extra.get("feedforward") or {}).get("preview")
+    if pv is not None:  # the design's own curvature preview (experiments.preview)
+        rows.append(("own preview [s] (design vehicle)",
+                     pv.get("preview_s") if pv.get("preview_s") is not None
+                     else pv.get("status", "-")))
     width = max(len(r[0]) for r in rows)
     lines = [f"{k:<{width}}  {f(v)}" for k, v in rows]
     lines.append("gains K_p (delta [rad] = K x, x = [e_yL m, de_y m/s, e_psi rad, r rad/s]):")
