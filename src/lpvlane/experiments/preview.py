@@ -84,6 +84,7 @@ def select_preview(controller: dict, candidates_s: tuple[float, ...], latency_s:
     if veh is None or tyre is None:
         raise ConfigError(f"{context}: the controller has no design plant record (`plant`); "
                           "allowed: a controller.json written by `lpvlane design`")
+    ctrl = lateral_controller(controller, veh.steer_max_rad)  # simulate resets it per run
     roads = [road_from_spec(r, f"{context}: {n}") for n, r, _ in MANOEUVRES]
     rms: list[list[float | None]] = []
     geo: list[float | None] = []
@@ -96,8 +97,8 @@ def select_preview(controller: dict, candidates_s: tuple[float, ...], latency_s:
                                              "camera_noise_m": float(camera_noise_m)}},
                 scenario_seed(name), source=context)
             try:
-                res = simulate(veh, tyre, road, lateral_controller(controller, veh.steer_max_rad),
-                               loop, cruise_speed_mps=cruise, name=f"{context}/{name}")
+                res = simulate(veh, tyre, road, ctrl, loop, cruise_speed_mps=cruise,
+                               name=f"{context}/{name}")
                 m = run_metrics(res)
                 ok = (str(m.get("stop_reason")) == "road_end"
                       and math.isfinite(float(m["ey_rms_m"])))
