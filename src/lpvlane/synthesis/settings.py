@@ -100,16 +100,18 @@ class SynthesisSettings:
         Default 0.9.
     robust_cost_state_weights, robust_cost_input_weight : 4 floats, float
         LQ weights of the robust designs (``lti-robust``, ``lpv-reduced-robust``,
-        ``lpv-full-robust``; :meth:`robust`). Default ``(0.025, 0.001, 0.25, 0.0625)`` and 1:
-        the paper mode's with the de_y weight 2.5 times lower (de_y is the one state no sensor
-        measures: the estimator's alpha-beta rate from the 20 Hz camera). Measured on ROBUST's
-        development set (21 scenarios, 3 vehicles, 100 ms camera latency, the loop's defaults
-        incl. feed-forward and latency compensation; docs/synthesis.md section 11):
-        geometric mean of RMS e_y over the best baseline 0.70 (paper weights 0.77, de_y weight
-        0.0005 0.73, 0.01 0.98; e_yL weight 0.05 0.82, 0.25 1.04, the previous default), with
-        the same number of scenarios more than 10 % worse than the best baseline as the paper's
-        (4 of 21). With the feed-forward doing the steering, more feedback mostly amplifies the
-        feed-forward's transient and residual and the estimation error.
+        ``lpv-full-robust``; :meth:`robust`). Default ``(0.025, 0.003, 0.25, 0.0625)`` and 1:
+        the paper mode's with the de_y weight 0.003 (paper 0.0025; de_y is the one state no
+        sensor measures: the estimator's alpha-beta rate from the 20 Hz camera). Sessions
+        11-16 used 0.001 (chosen on ROBUST's development set when every controller shared
+        one preview, docs/synthesis.md section 11). Since each design drives with its own
+        preview (section 19) 0.003 is better: design manoeuvres of the BMW's
+        lpv-reduced-robust, geo-mean RMS e_y 1.59 vs 1.71 mm (0.005 1.71, 0.01 2.66), and on
+        the fresh validation suite 7 (45 scenarios, run once per weight) lpv-reduced-robust's
+        own geo-mean RMS -9.9 %, lti-robust's +4.9 %, more than 10 % worse than the best
+        baseline 5 -> 1 (docs/synthesis.md section 20, which also gives the comparison with
+        lti-robust kept at 0.001). More de_y weight damps the 90 km/h loop but slows the
+        curve tracking (0.01: R 80 m +61 %).
     lqr_state_weights, lqr_input_weight : 4 floats, float
         Q and R of the ``lqr-scheduled`` baseline. Default ``(1, 0.1, 10, 0.1)`` and 500
         (the latency probe's LQR).
@@ -248,7 +250,7 @@ class SynthesisSettings:
     gamma_search_max: float = 50.0
     bisection_rel_tol: float = 0.05
     gamma_backoff: float = 0.9
-    robust_cost_state_weights: tuple[float, float, float, float] = (0.025, 0.001, 0.25, 0.0625)
+    robust_cost_state_weights: tuple[float, float, float, float] = (0.025, 0.003, 0.25, 0.0625)
     robust_cost_input_weight: float = 1.0
     lqr_state_weights: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 0.1)
     lqr_input_weight: float = 500.0
