@@ -292,3 +292,13 @@ def test_a_new_residual_p_keeps_the_gentle_gains_only_if_it_certifies_them(work)
     _drop_gentle_gains_unless_certified(d, lpv, d.P, d.tau, sps)
     assert d.extra["gain_blend"] is None
     assert "does not certify the gentle gains" in d.extra["gain_blend_status"]["status"]
+    # the reason is written to controller.json, and the file still verifies
+    from lpvlane.experiments.design import design_record
+    from lpvlane.synthesis.export import verify_controller_json
+
+    veh, plant = design_vehicle(red)
+    rec = design_record(d, veh, red, plant)
+    assert "gain_blend" not in rec
+    assert rec["gain_blend_status"]["applied"] is False
+    assert "does not certify the gentle gains" in rec["gain_blend_status"]["status"]
+    assert verify_controller_json(rec).certified

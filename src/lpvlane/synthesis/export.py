@@ -190,6 +190,11 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         out["feedforward"] = extra["feedforward"]
     if extra.get("gain_blend") is not None:  # gentle-road gains (synthesis.share_floor)
         out["gain_blend"] = extra["gain_blend"]
+    elif (extra.get("gain_blend_status") or {}).get("status"):
+        # why a design that computes gentle gains runs without them (e.g. the residual
+        # certificate's P does not certify them): the reason stays in the file
+        out["gain_blend_status"] = {"applied": False,
+                                    "status": str(extra["gain_blend_status"]["status"])}
     if extra.get("yaw_observer") is not None:  # the design's yaw-rate observer (control/)
         out["yaw_observer"] = extra["yaw_observer"]
     sps, srep = extra.get("stiffness_set"), extra.get("stiffness_report")
