@@ -287,11 +287,16 @@ def test_a_new_residual_p_keeps_the_gentle_gains_only_if_it_certifies_them(work)
     d.extra["gain_blend"] = {"gains_gentle": np.asarray(d.gains).tolist(), "ay_mps2": [1, 2]}
     _drop_gentle_gains_unless_certified(d, lpv, d.P, d.tau, sps)
     assert d.extra["gain_blend"] is not None  # the curve gains themselves: certified by P
+    from lpvlane.experiments.design import format_table
+
+    assert "gentle-road gains" in format_table(d) and "used below a_y 1-2 m/s^2" in \
+        format_table(d)
     d.extra["gain_blend"] = {"gains_gentle": (3.0 * np.asarray(d.gains)).tolist(),
                              "ay_mps2": [1, 2]}
     _drop_gentle_gains_unless_certified(d, lpv, d.P, d.tau, sps)
     assert d.extra["gain_blend"] is None
     assert "does not certify the gentle gains" in d.extra["gain_blend_status"]["status"]
+    assert "gentle-road gains" in format_table(d) and "not used: " in format_table(d)
     # the reason is written to controller.json, and the file still verifies
     from lpvlane.experiments.design import design_record
     from lpvlane.synthesis.export import verify_controller_json

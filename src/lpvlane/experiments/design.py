@@ -219,6 +219,12 @@ def format_table(d: Design) -> str:
         rows.append(("own preview [s] (design vehicle)",
                      pv.get("preview_s") if pv.get("preview_s") is not None
                      else pv.get("status", "-")))
+    gb, gbs = d.extra.get("gain_blend"), d.extra.get("gain_blend_status")
+    if gb is not None:  # gentle-road gains (synthesis.share_floor), blended by previewed a_y
+        lo, hi = gb["ay_mps2"]
+        rows.append(("gentle-road gains", f"used below a_y {lo:g}-{hi:g} m/s^2"))
+    elif isinstance(gbs, dict) and gbs.get("status") and not gbs.get("applied"):
+        rows.append(("gentle-road gains", f"not used: {gbs['status']}"))
     width = max(len(r[0]) for r in rows)
     lines = [f"{k:<{width}}  {f(v)}" for k, v in rows]
     lines.append("gains K_p (delta [rad] = K x, x = [e_yL m, de_y m/s, e_psi rad, r rad/s]):")
