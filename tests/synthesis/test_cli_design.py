@@ -32,3 +32,8 @@ def test_cli_design_lti_writes_verifiable_controller(tmp_path, capsys):
     # the design's own preview (default on) is printed as stored
     own = data["feedforward"]["preview_s"]
     assert f"own preview [s] (design vehicle)  {own:.4g}" in text
+    # the invariant printed is the one the file stores (and `lpvlane verify` re-checks)
+    rows = dict(line.split("  ", 1) for line in text.splitlines() if line.startswith("invariant"))
+    inv = data["invariant"]
+    assert rows["invariant |e_y| <= [m]"].strip() == f"{inv['e_y_max_m']:.4g}"
+    assert rows["invariant |e_yL| <= [m]"].strip() == f"{inv['e_yL_max_m']:.4g}"

@@ -210,10 +210,15 @@ def format_table(d: Design) -> str:
             ("certified", d.certified), ("compile / solve [s]", f"{d.compile_s:.3f} / "
                                                                 f"{d.solve_s:.3f}"),
             ("samples outside polytope", f"{d.outside_count} of {d.n_samples}")]
-    if d.invariant is not None:
-        rows += [("invariant |e_yL| <= [m]", d.invariant.e_yL_max_m),
-                 ("invariant |e_y| <= [m]", d.invariant.e_y_max_m),
-                 ("invariant |delta| <= [deg]", math.degrees(d.invariant.steer_max_rad))]
+    # The invariant controller.json stores as "invariant": the bounded one (#11, the curvature
+    # and residual disturbance set) when it was found, else the decay-rate one.
+    binv = d.extra.get("bounded_invariant")
+    inv = binv if binv is not None else d.invariant
+    if inv is not None:
+        rows += [("invariant set", binv.set_name if binv is not None else "decay rate"),
+                 ("invariant |e_yL| <= [m]", inv.e_yL_max_m),
+                 ("invariant |e_y| <= [m]", inv.e_y_max_m),
+                 ("invariant |delta| <= [deg]", math.degrees(inv.steer_max_rad))]
     pv = (d.extra.get("feedforward") or {}).get("preview")
     if pv is not None:  # the design's own curvature preview (experiments.preview)
         rows.append(("own preview [s] (design vehicle)",
