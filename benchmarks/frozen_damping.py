@@ -20,8 +20,8 @@ three models:
   after the estimator's latency compensation.
 
 The damping of the last model is what a transient (a lane change's curvature kinks) rings
-with; session 17 found 0.12 for lpv-reduced-robust at 90 km/h against 0.25 for lti-robust,
-while the 4-state model shows 0.41 / 0.59.
+with; with session 16's weights (de_y 0.001) lpv-reduced-robust has 0.12 at 7.2 rad/s at 90 km/h
+against 0.25 for lti-robust, while the 4-state model shows 0.41 / 0.59.
 """
 
 from __future__ import annotations
@@ -34,17 +34,21 @@ from pathlib import Path
 import numpy as np
 
 
-def _min_damping(poles: np.ndarray) -> float:
+def _least_damped(poles: np.ndarray) -> tuple[float, float]:
+    """(damping ratio, frequency |Im s| [rad/s]) of the least-damped oscillatory pole."""
     osc = poles[np.abs(poles.imag) > 0.5]
-    return float(np.min(-osc.real / np.abs(osc))) if osc.size else 1.0
+    if not osc.size:
+        return 1.0, 0.0
+    i = int(np.argmin(-osc.real / np.abs(osc)))
+    return float(-osc[i].real / abs(osc[i])), float(abs(osc[i].imag))
 
 
 def damping_rows(data: dict, speeds_kph: list[float], hold_steps: int) -> list[dict]:
     """One row per speed and gain set: the three damping ratios (see the module docstring)."""
     from lpvlane.control.lateral import lateral_controller
+    from lpvlane.control.stiffness import nominal_axle_stiffness
     from lpvlane.synthesis.sampled import sampled_models
     from lpvlane.vehicle.lateral import lateral_matrices
-    from lpvlane.vehicle.tyre import axle_cornering_stiffness
 
     ctrl = lateral_controller(data, 1.0)
     veh, tyre = ctrl.model_vehicle, ctrl.model_tyre
@@ -54,9 +58,7 @@ def damping_rows(data: dict, speeds_kph: list[float], hold_steps: int) -> list[d
     st = data.get("settings") or {}
     tau = max(float(st.get("actuator_time_constant_s", 0.05)), 1e-4)
     dt = 1.0 / float(st.get("control_rate_hz", 100.0))
-    fz_f, fz_r = veh.static_axle_loads_n
-    cf = axle_cornering_stiffness(tyre, fz_f / 2.0, fz_f / 2.0)
-    cr = axle_cornering_stiffness(tyre, fz_r / 2.0, fz_r / 2.0)
+    cf, cr = nominal_axle_stiffness(veh, tyre)  # static loads: what the estimator starts from
     sets = [("curve", 1.0)] + ([("gentle", 0.0)] if ctrl.blend_ay_mps2 is not None else [])
     rows = []
     for kph in speeds_kph:
@@ -71,10 +73,11 @@ def damping_rows(data: dict, speeds_kph: list[float], hold_steps: int) -> list[d
             aa[:4, :4], aa[:4, 4:5] = a, b
             aa[4, :4], aa[4, 4] = k.ravel() / tau, -1.0 / tau
             z = np.linalg.eigvals(sm.closed_loop(k)[0]).astype(complex)
+            zeta_s, w_s = _least_damped(np.log(z) / dt)
             rows.append({"speed_kph": kph, "gains": name, "K": k.ravel().round(5).tolist(),
-                         "zeta_4state": _min_damping(np.linalg.eigvals(a + b @ k)),
-                         "zeta_actuator": _min_damping(np.linalg.eigvals(aa)),
-                         "zeta_sampled": _min_damping(np.log(z) / dt)})
+                         "zeta_4state": _least_damped(np.linalg.eigvals(a + b @ k))[0],
+                         "zeta_actuator": _least_damped(np.linalg.eigvals(aa))[0],
+                         "zeta_sampled": zeta_s, "omega_sampled_radps": w_s})
     return rows
 
 
@@ -93,14 +96,20 @@ def main(argv: list[str] | None = None) -> int:
             data = json.loads(Path(path).read_text())
         except (OSError, ValueError) as exc:
             raise SystemExit(f"frozen_damping: {path}: {exc}") from None
-        rows = damping_rows(data, a.speeds_kph, a.hold_steps)
+        from lpvlane.errors import LpvlaneError
+
+        try:
+            rows = damping_rows(data, a.speeds_kph, a.hold_steps)
+        except LpvlaneError as exc:
+            raise SystemExit(f"frozen_damping: {path}: {exc}") from None
         design = data.get("design")
         kind = design.get("kind") if isinstance(design, dict) else design
         print(f"{Path(path).name} ({kind}, {data.get('vehicle', {}).get('name')})")
-        print("  speed [km/h]  gains   zeta 4-state  actuator  sampled")
+        print("  speed [km/h]  gains   zeta 4-state  actuator  sampled  (at [rad/s])")
         for r in rows:
             print(f"  {r['speed_kph']:12.0f}  {r['gains']:6s}  {r['zeta_4state']:12.2f}  "
-                  f"{r['zeta_actuator']:8.2f}  {r['zeta_sampled']:7.2f}")
+                  f"{r['zeta_actuator']:8.2f}  {r['zeta_sampled']:7.2f}  "
+                  f"({r['omega_sampled_radps']:.1f})")
         out[path] = rows
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1))
