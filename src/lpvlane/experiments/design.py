@@ -10,6 +10,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from lpvlane.errors import ConfigError, InfeasibleError
 from lpvlane.experiments.common import plant_differences, plant_record
 from lpvlane.lpv.io import (DESIGN_REQUIRED, read_reduction_dict, read_theta_npz,
@@ -134,19 +136,58 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     from lpvlane.synthesis.certified import design_certified, roll_limited_ay
 
     st = settings or SynthesisSettings()
-    d = design_certified(design, red, lpv, st, theta, kappa_max,
-                         roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad))
-    record = verified_record(d, lambda: design_record(d, veh, red, plant, theta), design)
-    if st.design_preview:
-        # The design's own curvature preview, driven on its design vehicle (experiments.preview)
-        from lpvlane.experiments.preview import with_design_preview
+    ay_max = roll_limited_ay(veh, SpeedPlanSettings().roll_max_rad)
+    tried: list[tuple[float, float | None, Design, dict]] = []
+    for floor in yaw_floor_candidates(design, st):
+        s_f = st if floor is None else st.replace(robust_yaw_gain_scale_min=floor)
+        d = design_certified(design, red, lpv, s_f, theta, kappa_max, ay_max)
+        same = [t for t in tried if np.array_equal(t[2].gains, d.gains)]
+        if same:  # the floor changed nothing (no vertex reaches it): same design, same drive
+            continue
+        record = verified_record(d, lambda d=d: design_record(d, veh, red, plant, theta),
+                                 design)
+        if st.design_preview:
+            # The design's own curvature preview, driven on its design vehicle
+            # (experiments.preview)
+            from lpvlane.experiments.preview import with_design_preview
 
-        d.extra["feedforward"] = with_design_preview(
-            record, st.design_preview_candidates_s, st.compensated_latency_s, st.camera_noise_m)
+            d.extra["feedforward"] = with_design_preview(
+                record, st.design_preview_candidates_s, st.compensated_latency_s,
+                st.camera_noise_m)
+            record = design_record(d, veh, red, plant, theta)
+        tried.append((_manoeuvre_score(d), floor, d, record))
+    _, floor, d, record = min(tried, key=lambda t: t[0])
+    if floor is not None:
+        # which floor the design manoeuvres chose (synthesis.yaw_shaping, docs section 21)
+        d.extra["yaw_gain_shaping"] = dict(d.extra.get("yaw_gain_shaping") or {}, floor_choice={
+            "candidates": [t[1] for t in tried], "chosen": floor,
+            "geo_mean_rms_m": [None if not math.isfinite(t[0]) else t[0] for t in tried],
+            "basis": "smallest geometric-mean RMS e_y of the design manoeuvres "
+                     "(lpvlane.experiments.preview), each design at its own preview; floors "
+                     "that give the same gains as an earlier one are not driven again"})
         record = design_record(d, veh, red, plant, theta)
     if out is not None:
         write_controller_json(record, out)
     return d
+
+
+def yaw_floor_candidates(design: str, st: SynthesisSettings) -> list[float | None]:
+    """Floors of the yaw-rate gain shaping to design with (``[None]``: the settings' own).
+
+    ``lpv-reduced-robust`` with the design preview on tries every
+    ``st.design_yaw_floor_candidates`` and keeps the one its design manoeuvres drive best; every
+    other kind, or without the preview (``lpvlane reproduce``), has one design."""
+    if design != "lpv-reduced-robust" or not st.design_preview \
+            or not st.design_yaw_floor_candidates or st.robust_vertex_set != "reduced":
+        return [None]
+    return [float(f) for f in st.design_yaw_floor_candidates]
+
+
+def _manoeuvre_score(d: Design) -> float:
+    """Smallest geometric-mean RMS e_y [m] of the design's own preview run (inf: none)."""
+    rec = (d.extra.get("feedforward") or {}).get("preview") or {}
+    vals = [v for v in rec.get("geo_mean_rms_m") or [] if v is not None]
+    return float(min(vals)) if vals else math.inf
 
 
 def verified_record(d: Design, make_record: Any, design: str) -> dict:
@@ -230,6 +271,11 @@ def format_table(d: Design) -> str:
         rows.append(("gentle-road gains", f"used below a_y {lo:g}-{hi:g} m/s^2"))
     elif isinstance(gbs, dict) and gbs.get("status") and not gbs.get("applied"):
         rows.append(("gentle-road gains", f"not used: {gbs['status']}"))
+    ys = d.extra.get("yaw_gain_shaping")
+    if isinstance(ys, dict):  # synthesis.yaw_shaping: yaw-rate gains under the latency target
+        rows.append(("yaw-rate gain scales (vertices)",
+                     " ".join(f"{c:.2f}" for c in ys["vertex_scales"]) if ys.get("applied")
+                     else f"none: {ys.get('status', '-')}"))
     width = max(len(r[0]) for r in rows)
     lines = [f"{k:<{width}}  {f(v)}" for k, v in rows]
     lines.append("gains K_p (delta [rad] = K x, x = [e_yL m, de_y m/s, e_psi rad, r rad/s]):")

@@ -557,6 +557,7 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
     ``1, 1`` it is the paper's ``lpv-reduced`` synthesis with these settings."""
     from lpvlane.synthesis.residual import synthesize_product
     from lpvlane.synthesis.stiffness_set import StiffnessProductSet, stiffness_scales
+    from lpvlane.synthesis.yaw_shaping import shape_yaw_gains
 
     lo, hi = s.robust_stiffness_scale_min, s.robust_stiffness_scale_max
     if lo == 1.0 and hi == 1.0:
@@ -567,6 +568,9 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
     sps = StiffnessProductSet(np.asarray(poly["vertices_theta"], float),
                               stiffness_scales(lo, hi))
     res = synthesize_product(sps, lpv, s, "lpv-reduced-robust", with_alpha_max)
+    # the yaw-rate gains the latency target does not need (synthesis.yaw_shaping); before the
+    # gentle-road gains, which are shaped from (and certified with) the curve gains
+    res, yaw_rec = shape_yaw_gains(res, sps, lpv, s, meets_compensated_target)
     floor = None
     if s.robust_share_min is not None and theta_data is not None:
         res, floor = _apply_share_floor(res, sps, lpv, s, reduction, theta_data)
@@ -584,6 +588,7 @@ def _design_reduced_stiffness(reduction, lpv, s: SynthesisSettings, theta_data, 
                          kappa_max=kappa_max, with_alpha_max=with_alpha_max, solved=res)
     d.extra["stiffness_set"] = sps
     d.extra["stiffness_report"] = product_report
+    d.extra["yaw_gain_shaping"] = yaw_rec
     if floor is not None:
         d.extra["gain_blend_record"] = floor
     return d

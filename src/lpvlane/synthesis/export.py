@@ -195,6 +195,8 @@ def controller_dict(design: "Design", vehicle: "VehicleParams", reduction: dict 
         # certificate's P does not certify them): the reason stays in the file
         out["gain_blend_status"] = {"applied": False,
                                     "status": str(extra["gain_blend_status"]["status"])}
+    if extra.get("yaw_gain_shaping") is not None:  # synthesis.yaw_shaping (record only)
+        out["yaw_gain_shaping"] = extra["yaw_gain_shaping"]
     if extra.get("yaw_observer") is not None:  # the design's yaw-rate observer (control/)
         out["yaw_observer"] = extra["yaw_observer"]
     sps, srep = extra.get("stiffness_set"), extra.get("stiffness_report")

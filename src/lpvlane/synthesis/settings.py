@@ -209,6 +209,25 @@ class SynthesisSettings:
         Blend band [m/s^2] of the previewed lateral acceleration ``V^2 |kappa_p|``: the gentle
         gains below ``low``, the design's above ``high``, linear between (``0 <= low < high
         <= 100``). Default (1.0, 1.8).
+    robust_yaw_gain_scale_min, robust_yaw_gain_scale_step : float
+        Yaw-rate gain shaping of ``lpv-reduced-robust`` (:mod:`lpvlane.synthesis.yaw_shaping`):
+        after the guaranteed-cost solve, each eta vertex's yaw-rate gain is multiplied by the
+        smallest factor of the grid ``1, 1 - step, ..., min`` down to which the vertex keeps the
+        compensated latency target (``compensated_target_s``), then ONE new P, tau certifies the
+        shaped gains (same alpha, gamma, stiffness set, gain bound); stored in controller.json
+        ``yaw_gain_shaping``. ``min`` in (0, 1] (1 = off), default 0.5; ``step`` in [0.01, 0.5],
+        default 0.05. With the design preview on, ``design_yaw_floor_candidates`` replaces
+        ``min`` by the floor the design manoeuvres choose; 0.5 is the floor of designs without
+        it (``lpvlane reproduce``): shaping on / off was decided on the fresh validation8 suite,
+        0.5 against 0.1 on validation9 (docs/synthesis.md section 21).
+    design_yaw_floor_candidates : tuple of float
+        Floors of the yaw-rate gain shaping that ``lpv-reduced-robust`` is designed with when
+        ``design_preview`` is on (:func:`lpvlane.experiments.design.run_design`): one design
+        per floor (replacing ``robust_yaw_gain_scale_min``), each driven through the design
+        manoeuvres at its own preview; the one with the smallest geometric-mean RMS e_y is
+        kept (controller.json ``yaw_gain_shaping.floor_choice``; its ``settings`` carry the
+        chosen floor). 0-5 values in (0, 1]; empty = ``robust_yaw_gain_scale_min`` alone.
+        Default (0.5, 0.1) (docs/synthesis.md section 21).
     robust_yaw_observer_gain : float or None
         Yaw-rate disturbance observer stored with ``lpv-reduced-robust`` (controller.json
         ``yaw_observer``, :mod:`lpvlane.control.yaw_observer`): 1 = the full correction of the
@@ -272,6 +291,9 @@ class SynthesisSettings:
     robust_share_min: float | None = 0.3
     robust_share_speed_mps: tuple[float, float] = (15.0, 25.0)
     robust_share_ay_mps2: tuple[float, float] = (1.0, 1.8)
+    robust_yaw_gain_scale_min: float = 0.5
+    robust_yaw_gain_scale_step: float = 0.05
+    design_yaw_floor_candidates: tuple[float, ...] = (0.5, 0.1)
     robust_yaw_observer_gain: float | None = None
     robust_yaw_observer_dead_band: float = 0.02
     robust_yaw_observer_tau_s: float = 0.3
@@ -359,6 +381,17 @@ class SynthesisSettings:
                     or not (0.0 <= band[0] < band[1] <= 100.0)):
                 raise ParameterError(name, band, f"two {what} with 0 <= low < high <= 100", ctx)
             object.__setattr__(self, name, (float(band[0]), float(band[1])))
+        check_range("robust_yaw_gain_scale_min", self.robust_yaw_gain_scale_min, 0.0, 1.0,
+                    low_open=True, context=ctx)
+        check_range("robust_yaw_gain_scale_step", self.robust_yaw_gain_scale_step, 0.01, 0.5,
+                    context=ctx)
+        cands = self.design_yaw_floor_candidates
+        if (not isinstance(cands, (tuple, list)) or len(cands) > 5
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                           and 0.0 < c <= 1.0 for c in cands)):
+            raise ParameterError("design_yaw_floor_candidates", cands,
+                                 "0-5 numbers in (0, 1]", ctx)
+        object.__setattr__(self, "design_yaw_floor_candidates", tuple(float(c) for c in cands))
         if self.robust_yaw_observer_gain is not None:
             check_range("robust_yaw_observer_gain", self.robust_yaw_observer_gain, 0.0, 10.0,
                         context=ctx)

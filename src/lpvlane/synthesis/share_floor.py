@@ -248,10 +248,14 @@ def common_certificate(A: np.ndarray, B: np.ndarray, gain_sets: list[np.ndarray]
     problem = cp.Problem(prob.problem.objective, cons)
     prob.alpha.value, prob.gamma.value = float(alpha), float(gamma)
     for solver in s.solvers:
+        # SCS's default 100000 iterations spend 40 s proving an infeasible step infeasible
+        # (the share-floor bisection asks for several); its answer is only a candidate for
+        # the numpy certificate below, so it gets the synthesis searches' 2000 (design._feasible)
+        opts = {"max_iters": min(s.scs_max_iters, 2000)} if solver == "SCS" else {}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                problem.solve(solver=solver)
+                problem.solve(solver=solver, **opts)
         except (cp.SolverError, ValueError, ZeroDivisionError, SolverFailure):
             continue
         if problem.status in ("optimal", "optimal_inaccurate") and prob.z.value is not None:

@@ -1,0 +1,133 @@
+"""Yaw-rate gain shaping of lpv-reduced-robust (issue #10, session 18): the grid walk stops at
+the first factor that misses the latency target, only the yaw-rate column moves, every shaped
+vertex keeps the compensated target, one new P certifies the shaped gains (numpy, verify), and
+the switch turns it off."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synthesis_data import make_reduction, make_theta
+
+from lpvlane.errors import ParameterError
+from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
+from lpvlane.synthesis.design import design, meets_compensated_target, vertex_models
+from lpvlane.synthesis.yaw_shaping import YAW_RATE_INDEX, scaled_gains, vertex_scales
+from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
+
+FAST = SynthesisSettings(delay_margin_max_s=0.04, alpha_search_max=2.0)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    veh = load_vehicle("bmw_320i")
+    theta = make_theta(200)
+    return veh, lane_keeping_lpv(veh), theta, make_reduction(theta, m=1)
+
+
+@pytest.mark.parametrize("changes", [
+    {"robust_yaw_gain_scale_min": 0.0}, {"robust_yaw_gain_scale_min": 1.2},
+    {"robust_yaw_gain_scale_min": float("nan")}, {"robust_yaw_gain_scale_step": 0.005},
+    {"robust_yaw_gain_scale_step": 0.6}, {"design_yaw_floor_candidates": (0.5, 0.0)},
+    {"design_yaw_floor_candidates": (0.5, 1.5)}, {"design_yaw_floor_candidates": (0.1,) * 6},
+    {"design_yaw_floor_candidates": (float("nan"),)}, {"design_yaw_floor_candidates": 0.5}])
+def test_settings_rejected(changes):
+    with pytest.raises(ParameterError, match="robust_yaw_gain_scale|design_yaw_floor"):
+        SynthesisSettings(**changes)
+
+
+def test_grid_walk_stops_at_the_first_miss():
+    k0 = np.tile(np.array([[[-0.1, -0.01, -0.4, -0.1]]]), (4, 1, 1))
+    A = np.zeros((4, 4, 4))
+    A[:, 0, 0] = np.arange(4)                              # tells the fake target the vertex
+
+    def meets(a, b, e, k, s):
+        p, c = int(a[0, 0, 0]), abs(k[0, YAW_RATE_INDEX]) / 0.1
+        if p == 0:
+            return c >= 0.72 - 1e-12                       # margin runs out below 0.72
+        if p == 1:
+            return False                                   # misses the target unscaled
+        if p == 2:
+            return True                                    # never runs out
+        return not abs(c - 0.9) < 1e-9                     # a hole at 0.9: the walk stops
+
+    s = SynthesisSettings(robust_yaw_gain_scale_min=0.5, robust_yaw_gain_scale_step=0.05)
+    got = vertex_scales(A, np.zeros((4, 4, 1)), np.zeros((4, 4, 2)), k0, s, meets)
+    assert np.allclose(got, [0.75, 1.0, 0.5, 0.95])
+    g = scaled_gains(k0, got)
+    assert np.allclose(g[:, 0, :3], k0[:, 0, :3])          # only the yaw-rate column moves
+    assert np.allclose(g[:, 0, 3], -0.1 * np.array(got))
+
+
+def test_design_shapes_keeps_the_target_and_verifies(setup):
+    veh, lpv, theta, red = setup
+    off = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_yaw_gain_scale_min=1.0),
+                 theta, with_alpha_max=False)
+    rec_off = off.extra["yaw_gain_shaping"]
+    assert rec_off["applied"] is False and "off" in rec_off["status"]
+    d = design("lpv-reduced-robust", red, lpv, FAST, theta, with_alpha_max=False)
+    rec = d.extra["yaw_gain_shaping"]
+    assert rec["applied"], rec
+    scales = np.asarray(rec["vertex_scales"])
+    assert np.all((scales >= FAST.robust_yaw_gain_scale_min - 1e-12) & (scales <= 1.0))
+    assert np.any(scales < 1.0)
+    k, k0 = d.gains.reshape(-1, 4), off.gains.reshape(-1, 4)
+    assert np.allclose(k[:, :3], k0[:, :3])                # the guaranteed-cost solve's
+    assert np.allclose(k0[:, 3], rec["yaw_rate_gains_before"])
+    assert np.allclose(k[:, 3], k0[:, 3] * scales)
+    assert d.certified and not np.allclose(d.P, off.P)     # a new P for the shaped gains
+    # every vertex keeps the compensated target; a shaped vertex above the floor stops there
+    # because one step more would miss it
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    step = FAST.robust_yaw_gain_scale_step
+    for p, c in enumerate(scales):
+        assert meets_compensated_target(A[p:p + 1], B[p:p + 1], E[p:p + 1], k[p:p + 1], FAST)
+        if FAST.robust_yaw_gain_scale_min + 1e-9 < c < 1.0:
+            kk = k0[p:p + 1].copy()
+            kk[0, 3] *= c - step
+            assert not meets_compensated_target(A[p:p + 1], B[p:p + 1], E[p:p + 1], kk, FAST)
+    from lpvlane.experiments.design import format_table  # what `lpvlane design` prints
+
+    row = [ln for ln in format_table(d).splitlines() if ln.startswith("yaw-rate gain scales")]
+    assert row and row[0].split()[-len(scales):] == [f"{c:.2f}" for c in scales]
+    assert "none: off" in format_table(off)
+    data = controller_dict(d, veh, red)
+    assert data["yaw_gain_shaping"]["vertex_scales"] == rec["vertex_scales"]
+    rep = verify_controller_json(data)
+    assert rep.certified, rep.reasons
+    # the unshaped gains with the shaped design's P: the numpy re-check still judges the file
+    forged = dict(data, gains=off.gains.reshape(-1, 1, 4).tolist())
+    assert not verify_controller_json(forged).certified
+
+
+def test_run_design_keeps_the_floor_its_manoeuvres_drive_best(tmp_path):
+    """Per-design floor choice (experiments.design.run_design): one design per floor, the
+    stored one is the argmin of the stored design-manoeuvre scores, its settings carry that
+    floor, and the file verifies; without the design preview there is one design."""
+    import json
+    import math
+
+    from lpvlane.experiments.design import run_design
+
+    theta = make_theta(200)
+    red = make_reduction(theta, m=1)
+    st = FAST.replace(design_preview=True, design_preview_candidates_s=(0.1, 0.2),
+                      design_yaw_floor_candidates=(0.9, 0.1))
+    out = tmp_path / "c.json"
+    run_design(red, "lpv-reduced-robust", settings=st, out=out)
+    data = json.loads(out.read_text())
+    ch = data["yaw_gain_shaping"]["floor_choice"]
+    assert ch["candidates"] and set(ch["candidates"]) <= {0.9, 0.1}
+    scores = [math.inf if g is None else g for g in ch["geo_mean_rms_m"]]
+    assert ch["chosen"] == ch["candidates"][scores.index(min(scores))]
+    assert data["settings"]["robust_yaw_gain_scale_min"] == ch["chosen"]
+    assert min(g for g in data["feedforward"]["preview"]["geo_mean_rms_m"] if g) == \
+        pytest.approx(min(scores))
+    assert verify_controller_json(data).certified
+    # the paper-style run (no design preview): the settings' own floor, one design
+    out2 = tmp_path / "c2.json"
+    run_design(red, "lpv-reduced-robust", settings=st.replace(design_preview=False), out=out2)
+    d2 = json.loads(out2.read_text())
+    assert "floor_choice" not in d2["yaw_gain_shaping"]
+    assert d2["settings"]["robust_yaw_gain_scale_min"] == st.robust_yaw_gain_scale_min
