@@ -26,3 +26,11 @@ def theta():
 @pytest.fixture(scope="session")
 def reduction(theta):
     return make_reduction(theta, polytope="box")
+
+
+@pytest.fixture(scope="session")
+def robust_setup():
+    """(vehicle, LPV, 200 samples, one-dimensional reduction): fast lpv-reduced-robust designs."""
+    veh = load_vehicle("bmw_320i")
+    th = make_theta(200)
+    return veh, lane_keeping_lpv(veh), th, make_reduction(th, m=1)

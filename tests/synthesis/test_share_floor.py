@@ -7,22 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synthesis_data import make_reduction, make_theta
 
 from lpvlane.errors import ParameterError
 from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
 from lpvlane.synthesis.design import design
 from lpvlane.synthesis.share_floor import shaped_gains, share_points, shares
-from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
 
 FAST = SynthesisSettings(delay_margin_max_s=0.04, alpha_search_max=2.0)
 
-
-@pytest.fixture(scope="module")
-def setup():
-    veh = load_vehicle("bmw_320i")
-    theta = make_theta(200)
-    return veh, lane_keeping_lpv(veh), theta, make_reduction(theta, m=1)
 
 
 @pytest.mark.parametrize("changes", [
@@ -46,8 +38,8 @@ def test_settings_band_from_toml_list_is_a_tuple():
     assert d.robust_share_min == 0.3 and d.robust_yaw_observer_gain is None
 
 
-def test_shaped_gains_meet_the_floor_moving_only_eyl(setup):
-    veh, lpv, theta, red = setup
+def test_shaped_gains_meet_the_floor_moving_only_eyl(robust_setup):
+    veh, lpv, theta, red = robust_setup
     # xi: a two-vertex schedule linear in speed (any convex coordinates will do here)
     th = theta[theta[:, 0] <= 22.0]                        # the band where rho crosses zero
     v = th[:, 0]
@@ -68,8 +60,8 @@ def test_shaped_gains_meet_the_floor_moving_only_eyl(setup):
     assert k2 is None and "infeasible" in status
 
 
-def test_design_with_gentle_gains_is_certified_and_verified(setup):
-    veh, lpv, theta, red = setup
+def test_design_with_gentle_gains_is_certified_and_verified(robust_setup):
+    veh, lpv, theta, red = robust_setup
     off = FAST.replace(robust_share_min=None, robust_yaw_observer_gain=None)
     base = design("lpv-reduced-robust", red, lpv, off, theta, with_alpha_max=False)
     assert base.extra.get("gain_blend") is None and base.extra.get("yaw_observer") is None
@@ -108,8 +100,8 @@ def test_design_with_gentle_gains_is_certified_and_verified(setup):
     assert np.allclose(ctrl.blended_gains(0.0), gg) and np.allclose(ctrl.blended_gains(1.0), g0)
 
 
-def test_unreachable_floor_takes_a_certified_step_or_keeps_the_design(setup):
-    veh, lpv, theta, red = setup
+def test_unreachable_floor_takes_a_certified_step_or_keeps_the_design(robust_setup):
+    veh, lpv, theta, red = robust_setup
     d = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_share_min=0.99), theta,
                with_alpha_max=False)
     rec = d.extra["gain_blend_status"]
@@ -120,8 +112,8 @@ def test_unreachable_floor_takes_a_certified_step_or_keeps_the_design(setup):
     assert verify_controller_json(controller_dict(d, veh, red)).certified
 
 
-def test_no_data_in_the_band_leaves_the_design(setup):
-    veh, lpv, theta, red = setup
+def test_no_data_in_the_band_leaves_the_design(robust_setup):
+    veh, lpv, theta, red = robust_setup
     s = FAST.replace(robust_share_min=0.5, robust_share_speed_mps=(80.0, 100.0))
     d = design("lpv-reduced-robust", red, lpv, s, theta, with_alpha_max=False)
     rec = d.extra["gain_blend_status"]

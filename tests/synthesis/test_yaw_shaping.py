@@ -14,16 +14,9 @@ from lpvlane.errors import ParameterError
 from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
 from lpvlane.synthesis.design import design, meets_compensated_target, vertex_models
 from lpvlane.synthesis.yaw_shaping import YAW_RATE_INDEX, scaled_gains, vertex_scales
-from lpvlane.vehicle import lane_keeping_lpv, load_vehicle
 
 FAST = SynthesisSettings(delay_margin_max_s=0.04, alpha_search_max=2.0)
 
-
-@pytest.fixture(scope="module")
-def setup():
-    veh = load_vehicle("bmw_320i")
-    theta = make_theta(200)
-    return veh, lane_keeping_lpv(veh), theta, make_reduction(theta, m=1)
 
 
 @pytest.mark.parametrize("changes", [
@@ -60,8 +53,8 @@ def test_grid_walk_stops_at_the_first_miss():
     assert np.allclose(g[:, 0, 3], -0.1 * np.array(got))
 
 
-def test_design_shapes_keeps_the_target_and_verifies(setup):
-    veh, lpv, theta, red = setup
+def test_design_shapes_keeps_the_target_and_verifies(robust_setup):
+    veh, lpv, theta, red = robust_setup
     off = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_yaw_gain_scale_min=1.0),
                  theta, with_alpha_max=False)
     rec_off = off.extra["yaw_gain_shaping"]
