@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-
 from lpvlane.errors import ParameterError
 from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
 from lpvlane.synthesis.design import design
