@@ -13,7 +13,8 @@ from synthesis_data import make_reduction, make_theta
 from lpvlane.errors import ParameterError
 from lpvlane.synthesis import SynthesisSettings, controller_dict, verify_controller_json
 from lpvlane.synthesis.design import design, meets_compensated_target, vertex_models
-from lpvlane.synthesis.yaw_shaping import YAW_RATE_INDEX, scaled_gains, vertex_scales
+from lpvlane.synthesis.yaw_shaping import (YAW_RATE_INDEX, factor_grid, scaled_gains,
+                                           vertex_scales)
 
 FAST = SynthesisSettings(delay_margin_max_s=0.04, alpha_search_max=2.0)
 
@@ -53,13 +54,32 @@ def test_grid_walk_stops_at_the_first_miss():
     assert np.allclose(g[:, 0, 3], -0.1 * np.array(got))
 
 
+def test_factor_grid_always_starts_at_one_and_ends_at_the_floor():
+    assert factor_grid(0.99, 0.05) == [1.0, 0.99]
+    assert factor_grid(0.8, 0.5) == [1.0, 0.8]
+    assert factor_grid(0.13, 0.05)[-3:] == [0.2, 0.15, 0.13]
+    assert factor_grid(0.5, 0.05) == [round(1 - 0.05 * i, 9) for i in range(11)]
+    assert factor_grid(1.0, 0.05) == [1.0]
+    # a floor closer to 1 than one step: a vertex that misses the target unscaled keeps 1
+    k0 = np.array([[[-0.1, -0.01, -0.4, -0.1]]])
+    s = SynthesisSettings(robust_yaw_gain_scale_min=0.99, robust_yaw_gain_scale_step=0.05)
+    z = np.zeros((1, 4, 4))
+    assert vertex_scales(z, np.zeros((1, 4, 1)), np.zeros((1, 4, 2)), k0, s,
+                         lambda *a: False) == [1.0]
+
+
+# share floor off: the gentle-road gains' own common certificate would otherwise re-certify
+# the shaped gains and hide a shaping step that skipped its certificate
+NO_SHARE = FAST.replace(robust_share_min=None)
+
+
 def test_design_shapes_keeps_the_target_and_verifies(robust_setup):
     veh, lpv, theta, red = robust_setup
-    off = design("lpv-reduced-robust", red, lpv, FAST.replace(robust_yaw_gain_scale_min=1.0),
+    off = design("lpv-reduced-robust", red, lpv, NO_SHARE.replace(robust_yaw_gain_scale_min=1.0),
                  theta, with_alpha_max=False)
     rec_off = off.extra["yaw_gain_shaping"]
     assert rec_off["applied"] is False and "off" in rec_off["status"]
-    d = design("lpv-reduced-robust", red, lpv, FAST, theta, with_alpha_max=False)
+    d = design("lpv-reduced-robust", red, lpv, NO_SHARE, theta, with_alpha_max=False)
     rec = d.extra["yaw_gain_shaping"]
     assert rec["applied"], rec
     scales = np.asarray(rec["vertex_scales"])
@@ -111,7 +131,7 @@ def test_run_design_keeps_the_floor_its_manoeuvres_drive_best(tmp_path):
     run_design(red, "lpv-reduced-robust", settings=st, out=out)
     data = json.loads(out.read_text())
     ch = data["yaw_gain_shaping"]["floor_choice"]
-    assert ch["candidates"] and set(ch["candidates"]) <= {0.9, 0.1}
+    assert ch["candidates"] == [0.9, 0.1]                   # both floors designed and driven
     scores = [math.inf if g is None else g for g in ch["geo_mean_rms_m"]]
     assert ch["chosen"] == ch["candidates"][scores.index(min(scores))]
     assert data["settings"]["robust_yaw_gain_scale_min"] == ch["chosen"]
@@ -124,3 +144,36 @@ def test_run_design_keeps_the_floor_its_manoeuvres_drive_best(tmp_path):
     d2 = json.loads(out2.read_text())
     assert "floor_choice" not in d2["yaw_gain_shaping"]
     assert d2["settings"]["robust_yaw_gain_scale_min"] == st.robust_yaw_gain_scale_min
+    # shaping off (floor 1) stays off with the preview on, whatever the candidates
+    out3 = tmp_path / "c3.json"
+    run_design(red, "lpv-reduced-robust", settings=st.replace(robust_yaw_gain_scale_min=1.0),
+               out=out3)
+    d3 = json.loads(out3.read_text())
+    assert d3["yaw_gain_shaping"]["applied"] is False and "floor_choice" not in \
+        d3["yaw_gain_shaping"]
+
+
+def test_halved_reductions_when_the_first_certificate_fails(robust_setup, monkeypatch):
+    """The first common certificate refused: the reductions are halved, every halved factor
+    still meets the latency target, and the design verifies."""
+    import lpvlane.synthesis.share_floor as sf
+
+    veh, lpv, theta, red = robust_setup
+    real, calls = sf.common_certificate, []
+
+    def flaky(*a, **k):
+        calls.append(1)
+        return None if len(calls) == 1 else real(*a, **k)
+
+    monkeypatch.setattr(sf, "common_certificate", flaky)
+    d = design("lpv-reduced-robust", red, lpv, NO_SHARE, theta, with_alpha_max=False)
+    rec = d.extra["yaw_gain_shaping"]
+    assert rec["applied"] and rec["attempts"] == 2
+    want = np.asarray(rec["vertex_scales_target"])
+    got = np.asarray(rec["vertex_scales"])
+    assert np.all((got == 1.0) | np.isclose(got, 1.0 - (1.0 - want) / 2))
+    A, B, E = vertex_models(lpv, d.vertices_theta)
+    k = d.gains.reshape(-1, 4)
+    for p in range(len(got)):
+        assert meets_compensated_target(A[p:p + 1], B[p:p + 1], E[p:p + 1], k[p:p + 1], NO_SHARE)
+    assert verify_controller_json(controller_dict(d, veh, red)).certified

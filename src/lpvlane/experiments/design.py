@@ -178,7 +178,8 @@ def yaw_floor_candidates(design: str, st: SynthesisSettings) -> list[float | Non
     ``st.design_yaw_floor_candidates`` and keeps the one its design manoeuvres drive best; every
     other kind, or without the preview (``lpvlane reproduce``), has one design."""
     if design != "lpv-reduced-robust" or not st.design_preview \
-            or not st.design_yaw_floor_candidates or st.robust_vertex_set != "reduced":
+            or not st.design_yaw_floor_candidates or st.robust_vertex_set != "reduced" \
+            or st.robust_yaw_gain_scale_min >= 1.0:  # 1 = shaping off, whatever the candidates
         return [None]
     return [float(f) for f in st.design_yaw_floor_candidates]
 

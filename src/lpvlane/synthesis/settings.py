@@ -11,6 +11,7 @@ Units: rates in 1/s, angles in rad, lengths in m; the state is
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -215,7 +216,8 @@ class SynthesisSettings:
         smallest factor of the grid ``1, 1 - step, ..., min`` down to which the vertex keeps the
         compensated latency target (``compensated_target_s``), then ONE new P, tau certifies the
         shaped gains (same alpha, gamma, stiffness set, gain bound); stored in controller.json
-        ``yaw_gain_shaping``. ``min`` in (0, 1] (1 = off), default 0.5; ``step`` in [0.01, 0.5],
+        ``yaw_gain_shaping``. ``min`` in (0, 1] (1 = off, also for
+        ``design_yaw_floor_candidates``), default 0.5; ``step`` in [0.01, 0.5],
         default 0.05. With the design preview on, ``design_yaw_floor_candidates`` replaces
         ``min`` by the floor the design manoeuvres choose; 0.5 is the floor of designs without
         it (``lpvlane reproduce``): shaping on / off was decided on the fresh validation8 suite,
@@ -387,8 +389,8 @@ class SynthesisSettings:
                     context=ctx)
         cands = self.design_yaw_floor_candidates
         if (not isinstance(cands, (tuple, list)) or len(cands) > 5
-                or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                           and 0.0 < c <= 1.0 for c in cands)):
+                or not all(isinstance(c, numbers.Real) and not isinstance(c, bool)
+                           and 0.0 < float(c) <= 1.0 for c in cands)):
             raise ParameterError("design_yaw_floor_candidates", cands,
                                  "0-5 numbers in (0, 1]", ctx)
         object.__setattr__(self, "design_yaw_floor_candidates", tuple(float(c) for c in cands))

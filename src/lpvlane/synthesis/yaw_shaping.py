@@ -18,9 +18,10 @@ target (:func:`lpvlane.synthesis.design.meets_compensated_target`, every scale f
 product set (same alpha, gamma, stiffness set, gain bound and initial set;
 :func:`lpvlane.synthesis.share_floor.common_certificate`) and the numpy re-check. If the
 certificate fails, the reductions are halved (``c_p -> 1 - (1 - c_p) / 2``, twice) before the
-unshaped solve is kept. Vertices that miss the target at ``c_p = 1`` keep their gains: the rule
-only spends margin the vertex has, which is also why ``lti-robust`` (one gain; its 160 km/h
-vertex has 130 ms at ``c = 1``) admits no reduction under it.
+unshaped solve is kept (a halved factor is re-checked against the target; a vertex whose halved
+factor misses it keeps its gain). Vertices that miss the target at ``c_p = 1`` keep their gains:
+the rule only spends margin the vertex has. ``lti-robust`` is not shaped; applied offline to it,
+the rule admits no reduction (one gain; its 160 km/h vertex has 130 ms at ``c = 1``).
 """
 
 from __future__ import annotations
@@ -40,10 +41,8 @@ def vertex_scales(A: np.ndarray, B: np.ndarray, E: np.ndarray, gains: np.ndarray
     ``meets_target(A_p, B_p, E_p, K_p, settings)`` (1.0 when the vertex misses it unscaled)."""
     s = settings
     k0 = np.asarray(gains, float).reshape(-1, 4)
-    n_steps = int(round((1.0 - s.robust_yaw_gain_scale_min) / s.robust_yaw_gain_scale_step))
-    grid = [round(1.0 - i * s.robust_yaw_gain_scale_step, 9) for i in range(n_steps + 1)]
-    grid[-1] = s.robust_yaw_gain_scale_min
     out = []
+    grid = factor_grid(s.robust_yaw_gain_scale_min, s.robust_yaw_gain_scale_step)
     for p in range(k0.shape[0]):
         best = 1.0
         for c in grid:
@@ -54,6 +53,16 @@ def vertex_scales(A: np.ndarray, B: np.ndarray, E: np.ndarray, gains: np.ndarray
             best = c
         out.append(float(best))
     return out
+
+
+def factor_grid(scale_min: float, step: float) -> list[float]:
+    """``1, 1 - step, ...`` while above ``scale_min``, then ``scale_min`` (always starts at 1)."""
+    grid = [1.0]
+    while grid[-1] - step > scale_min + 1e-9:
+        grid.append(round(grid[-1] - step, 9))
+    if scale_min < 1.0:
+        grid.append(float(scale_min))
+    return grid
 
 
 def scaled_gains(gains: np.ndarray, scales) -> np.ndarray:
@@ -91,8 +100,17 @@ def shape_yaw_gains(res: dict, sps, lpv, settings, meets_target) -> tuple[dict, 
         return res, rec
     a_p, b_p, _ = lpv.evaluate(sps.vertices_theta)
     d = np.asarray(s.state_scale)
+    k0 = np.asarray(res["gains"], float).reshape(-1, 4)
     for attempt in range(3):
         scales = [round(1.0 - (1.0 - c) / 2 ** attempt, 9) for c in wanted]
+        for p, c in enumerate(scales):
+            # a halved factor lies off the grid: it must meet the target itself, else the
+            # vertex keeps its gain
+            k = k0[p:p + 1].copy()
+            k[0, YAW_RATE_INDEX] *= c
+            if c < 1.0 and attempt and not meets_target(a_eta[p:p + 1], b_eta[p:p + 1],
+                                                        e_eta[p:p + 1], k, s):
+                scales[p] = 1.0
         g = scaled_gains(res["gains"], scales)
         cert = common_certificate(a_p, b_p, [g], alpha=s.alpha, gamma=res["gamma"],
                                   state_scale=d, gain_bound_rad=s.gain_bound_rad,
@@ -107,6 +125,8 @@ def shape_yaw_gains(res: dict, sps, lpv, settings, meets_target) -> tuple[dict, 
         if not rep.certified or why:
             continue
         rec.update(applied=True, vertex_scales=[float(c) for c in scales], attempts=attempt + 1,
+                   solve_records="alpha_max, objective_value and the solve timings of the "
+                                 "design describe the guaranteed-cost solve before shaping",
                    yaw_rate_gains_before=np.asarray(res["gains"], float).reshape(-1, 4)[
                        :, YAW_RATE_INDEX].tolist(),
                    wall_s=time.perf_counter() - t0)
