@@ -128,9 +128,12 @@ def test_run_design_keeps_the_floor_its_manoeuvres_drive_best(tmp_path):
     st = FAST.replace(design_preview=True, design_preview_candidates_s=(0.1, 0.2),
                       design_yaw_floor_candidates=(0.9, 0.1))
     out = tmp_path / "c.json"
-    run_design(red, "lpv-reduced-robust", settings=st, out=out)
+    d = run_design(red, "lpv-reduced-robust", settings=st, out=out)
     data = json.loads(out.read_text())
     ch = data["yaw_gain_shaping"]["floor_choice"]
+    from lpvlane.experiments.design import format_table
+
+    assert f"{ch['chosen']:g} of 0.9 / 0.1" in format_table(d)
     assert ch["candidates"] == [0.9, 0.1]                   # both floors designed and driven
     scores = [math.inf if g is None else g for g in ch["geo_mean_rms_m"]]
     assert ch["chosen"] == ch["candidates"][scores.index(min(scores))]

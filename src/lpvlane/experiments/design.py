@@ -277,6 +277,10 @@ def format_table(d: Design) -> str:
         rows.append(("yaw-rate gain scales (vertices)",
                      " ".join(f"{c:.2f}" for c in ys["vertex_scales"]) if ys.get("applied")
                      else f"none: {ys.get('status', '-')}"))
+        fc = ys.get("floor_choice")
+        if isinstance(fc, dict):  # chosen per design on the design manoeuvres
+            rows.append(("yaw-rate floor (design manoeuvres)",
+                         f"{fc['chosen']:g} of " + " / ".join(f"{c:g}" for c in fc["candidates"])))
     width = max(len(r[0]) for r in rows)
     lines = [f"{k:<{width}}  {f(v)}" for k, v in rows]
     lines.append("gains K_p (delta [rad] = K x, x = [e_yL m, de_y m/s, e_psi rad, r rad/s]):")
