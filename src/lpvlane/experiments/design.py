@@ -141,9 +141,8 @@ def run_design(reduction_json: str | Path | dict, design: str = "lpv-reduced",
     for floor in yaw_floor_candidates(design, st):
         s_f = st if floor is None else st.replace(robust_yaw_gain_scale_min=floor)
         d = design_certified(design, red, lpv, s_f, theta, kappa_max, ay_max)
-        same = [t for t in tried if np.array_equal(t[2].gains, d.gains)]
-        if same:  # the floor changed nothing (no vertex reaches it): same design, same drive
-            continue
+        if any(np.array_equal(t[2].gains, d.gains) for t in tried):
+            continue  # the floor changed nothing (no vertex reaches it): same design, same drive
         record = verified_record(d, lambda d=d: design_record(d, veh, red, plant, theta),
                                  design)
         if st.design_preview:

@@ -106,12 +106,13 @@ def shape_yaw_gains(res: dict, sps, lpv, settings, meets_target) -> tuple[dict, 
         for p, c in enumerate(scales):
             # a halved factor lies off the grid: it must meet the target itself, else the
             # vertex keeps its gain
-            k = k0[p:p + 1].copy()
-            k[0, YAW_RATE_INDEX] *= c
-            if c < 1.0 and attempt and not meets_target(a_eta[p:p + 1], b_eta[p:p + 1],
-                                                        e_eta[p:p + 1], k, s):
+            if attempt and c < 1.0 and not meets_target(
+                    a_eta[p:p + 1], b_eta[p:p + 1], e_eta[p:p + 1],
+                    scaled_gains(k0[p:p + 1], [c]).reshape(1, 4), s):
                 scales[p] = 1.0
-        g = scaled_gains(res["gains"], scales)
+        if all(c >= 1.0 for c in scales):
+            continue
+        g = scaled_gains(k0, scales)
         cert = common_certificate(a_p, b_p, [g], alpha=s.alpha, gamma=res["gamma"],
                                   state_scale=d, gain_bound_rad=s.gain_bound_rad,
                                   gain_index=sps.gain_index, pairs=sps.pairs,
@@ -127,8 +128,7 @@ def shape_yaw_gains(res: dict, sps, lpv, settings, meets_target) -> tuple[dict, 
         rec.update(applied=True, vertex_scales=[float(c) for c in scales], attempts=attempt + 1,
                    solve_records="alpha_max, objective_value and the solve timings of the "
                                  "design describe the guaranteed-cost solve before shaping",
-                   yaw_rate_gains_before=np.asarray(res["gains"], float).reshape(-1, 4)[
-                       :, YAW_RATE_INDEX].tolist(),
+                   yaw_rate_gains_before=k0[:, YAW_RATE_INDEX].tolist(),
                    wall_s=time.perf_counter() - t0)
         return dict(res, gains=g, P=p_new, tau=float(tau_new), report=rep,
                     constraints=nums), rec
