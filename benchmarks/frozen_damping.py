@@ -21,7 +21,9 @@ three models:
 
 The damping of the last model is what a transient (a lane change's curvature kinks) rings
 with; with session 16's weights (de_y 0.001) lpv-reduced-robust has 0.12 at 7.2 rad/s at 90 km/h
-against 0.25 for lti-robust, while the 4-state model shows 0.41 / 0.59.
+against 0.25 for lti-robust, while the 4-state model shows 0.41 / 0.59. Session 18 found that
+this damping does not set the lane change's RMS e_y: halving the yaw-rate gain lowers it to
+0.05 and still drives the lane change better (docs/synthesis.md section 21).
 """
 
 from __future__ import annotations
